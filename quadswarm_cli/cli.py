@@ -9,26 +9,30 @@ from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
 import typer
-from rich.console import Console
 
 from quadswarm_cli import __version__
 from quadswarm_cli.errors import QuadswarmError
+from quadswarm_cli.report.progress import stderr_console
+from quadswarm_cli.report.progress import stdout_console as console
 
 app = typer.Typer(
     name="quadswarm",
-    help="Quadcopter SMC tuning by PSO and APF-SMC swarms (McCormack, UNH 2019).",
     no_args_is_help=True,
-    add_completion=False,
     pretty_exceptions_enable=False,
 )
 bench_app = typer.Typer(help="Throughput benchmarks; JSON under results/bench/.",
                         no_args_is_help=True)
 app.add_typer(bench_app, name="bench")
+configs_app = typer.Typer(help="The shipped configs: list them, copy one out to edit.",
+                          invoke_without_command=True)
+app.add_typer(configs_app, name="configs")
 
-err_console = Console(stderr=True)
+err_console = stderr_console()
 F = TypeVar("F", bound=Callable[..., Any])
 
-ConfigArg = Annotated[Path, typer.Argument(help="Experiment YAML file.", show_default=False)]
+ConfigArg = Annotated[Path, typer.Argument(
+    help="Experiment YAML file, or the name of a shipped config (quadswarm configs).",
+    show_default=False)]
 SetOpt = Annotated[
     list[str] | None,
     typer.Option("--set", help="Override a config key: key.path=value (repeatable)."),
@@ -38,6 +42,28 @@ OutOpt = Annotated[
     typer.Option("--out", help="Result file (default: output.path or results/<stem>.h5)."),
 ]
 QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing but errors.")]
+JsonOpt = Annotated[bool, typer.Option(
+    "--json", help="Print one JSON document on stdout (the summary a script needs) instead "
+                   "of tables; progress still goes to stderr.")]
+
+
+def _version_callback(value: bool) -> None:
+    if value:
+        typer.echo(f"quadswarm {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(
+    version: Annotated[bool, typer.Option(
+        "--version", callback=_version_callback, is_eager=True,
+        help="Print the version and exit.")] = False,
+) -> None:
+    """Quadcopter SMC tuning by PSO and APF-SMC swarms (McCormack, UNH 2019).
+
+    Example: quadswarm tune pso_quick --out quick.h5  (a shipped config, a few seconds).
+    Every command has --help; bad input exits 2 with a message naming the file and key.
+    """
 
 
 def reports_errors(fn: F) -> F:
@@ -55,6 +81,25 @@ def reports_errors(fn: F) -> F:
     return wrapper  # type: ignore[return-value]
 
 
+def emit(document: dict[str, Any]) -> None:
+    """``--json``: the document on stdout."""
+    from quadswarm_cli.report.jsonout import emit as write
+
+    write(document)
+
+
+def evaluation_doc(ev: Any) -> dict[str, Any]:
+    from quadswarm_cli.report.jsonout import evaluation_doc as doc
+
+    return doc(ev)
+
+
+def gains_doc(gains: Any) -> dict[str, float]:
+    from quadswarm_cli.report.jsonout import gains_doc as doc
+
+    return doc(gains)
+
+
 def _output_path(config: Path, cfg: Any, out: Path | None) -> Path:
     if out is not None:
         return out
@@ -65,9 +110,10 @@ def _output_path(config: Path, cfg: Any, out: Path | None) -> Path:
 
 def _load(config: Path, overrides: list[str] | None, kind: str | None = None) -> Any:
     from quadswarm_cli.config import loader
+    from quadswarm_cli.config.shipped import resolve
     from quadswarm_cli.errors import ConfigError
 
-    cfg = loader.load(config, overrides or [])
+    cfg = loader.load(resolve(config), overrides or [])
     if kind is not None and cfg.kind != kind:
         raise ConfigError(f"kind is {cfg.kind!r}; this command runs kind: {kind}",
                           path="kind", source=str(config))
@@ -76,32 +122,50 @@ def _load(config: Path, overrides: list[str] | None, kind: str | None = None) ->
 
 @app.command()
 def version() -> None:
-    """Print the quadswarm version."""
+    """Print the quadswarm version (also: quadswarm --version)."""
     typer.echo(__version__)
 
 
 @app.command()
 @reports_errors
-def validate(config: ConfigArg, set_: SetOpt = None) -> None:
-    """Validate any experiment YAML; print it normalised (every default filled in)."""
+def validate(config: ConfigArg, set_: SetOpt = None, quiet: QuietOpt = False,
+             json_: JsonOpt = False) -> None:
+    """Validate any experiment YAML; print it normalised (every default filled in).
+
+    Example: quadswarm validate pso_30x100 --set pso.particles=50
+    """
+    import yaml
+
     from quadswarm_cli.config.loader import normalized_yaml
 
     cfg = _load(config, set_)
-    sys.stdout.write(normalized_yaml(cfg))
+    text = normalized_yaml(cfg)
+    if json_:
+        emit({"kind": cfg.kind, "source": str(config), "valid": True,
+              "config": yaml.safe_load(text)})
+    elif not quiet:
+        sys.stdout.write(text)
 
 
 @app.command()
 @reports_errors
 def simulate(config: ConfigArg, set_: SetOpt = None, out: OutOpt = None,
-             quiet: QuietOpt = False) -> None:
-    """Fly one gain set through the step and sine tests; print the cost; write HDF5."""
+             quiet: QuietOpt = False, json_: JsonOpt = False) -> None:
+    """Fly one gain set through the step and sine tests; print the cost; write HDF5.
+
+    Example: quadswarm simulate thesis_gains --set simulation.t_f=5
+    """
     from quadswarm_cli.config.loader import normalized_yaml
-    from quadswarm_cli.report.console import console, cost_table, raw_terms_table
+    from quadswarm_cli.report.console import cost_table, raw_terms_table
     from quadswarm_cli.runners.simulate import run_simulate
 
     cfg = _load(config, set_, "simulate")
     path = _output_path(config, cfg, out)
     outcome = run_simulate(cfg, normalized_yaml(cfg), path)
+    if json_:
+        emit({"kind": "simulate", "output": path, "elapsed_s": outcome.elapsed_s,
+              "cost": evaluation_doc(outcome.evaluation)})
+        return
     con = console(quiet)
     con.print(raw_terms_table(outcome.evaluation))
     con.print(cost_table(outcome.evaluation))
@@ -119,25 +183,37 @@ def tune(
     fresh: Annotated[bool, typer.Option(
         "--fresh", help="Discard an existing <out>.partial and start again.")] = False,
     quiet: QuietOpt = False,
+    json_: JsonOpt = False,
 ) -> None:
-    """Tune the SMC gains by PSO (or the DE baseline); checkpointed, resumable."""
+    """Tune the SMC gains by PSO (or the DE baseline); checkpointed, resumable.
+
+    Example: quadswarm tune pso_quick --out quick.h5   (a few seconds);
+    quadswarm tune configs/pso_30x100.yaml  (the thesis's final setup, ~20 s)
+    """
     from quadswarm_cli.config.loader import normalized_yaml
-    from quadswarm_cli.report.console import console, cost_table, gains_table
+    from quadswarm_cli.report.console import cost_table, gains_table
     from quadswarm_cli.report.progress import StepProgress
     from quadswarm_cli.runners.tune import run_tune
 
     cfg = _load(config, set_, "tune")
     path = _output_path(config, cfg, out)
-    con = console(quiet)
     label = f"{cfg.optimizer} {cfg.pso.particles}x{cfg.pso.steps}"
     try:
-        with StepProgress(label, quiet, con) as progress:
+        with StepProgress(label, quiet) as progress:
             outcome = run_tune(cfg, normalized_yaml(cfg), path, resume=resume, fresh=fresh,
                                on_step=progress.update)
     except KeyboardInterrupt:
         err_console.print(f"interrupted: the last finished step is in {path}.partial; "
-                          f"continue with: quadswarm tune {config} --resume")
+                          f"continue with: quadswarm tune {config} --resume", highlight=False)
         raise typer.Exit(130) from None
+    if json_:
+        emit({"kind": "tune", "output": path, "optimizer": cfg.optimizer, "seed": cfg.seed,
+              "best_gains": gains_doc(outcome.best_gains),
+              "best_cost": evaluation_doc(outcome.best), "evaluations": outcome.evaluations,
+              "simulations": outcome.simulations, "elapsed_s": outcome.elapsed_s,
+              "resumed": outcome.resumed})
+        return
+    con = console(quiet)
     con.print(gains_table({"best": outcome.best_gains}, title=f"Best gains ({label})"))
     con.print(cost_table(outcome.best))
     con.print(f"{outcome.evaluations} evaluations, {outcome.simulations} flights in "
@@ -152,15 +228,19 @@ def tables(
     out_dir: Annotated[Path | None, typer.Option(
         help="Where Markdown/CSV go (default: RESULTS_DIR/tables).")] = None,
     quiet: QuietOpt = False,
+    json_: JsonOpt = False,
 ) -> None:
-    """Regenerate Tables 3.1-3.3 from tune files, beside the thesis's numbers."""
+    """Regenerate Tables 3.1-3.3 from tune files, beside the thesis's numbers.
+
+    Example: make reproduce  (the nine thesis runs, then quadswarm tables results)
+    """
     from rich.table import Table
 
     from quadswarm_cli.report import thesis
-    from quadswarm_cli.report.console import console
     from quadswarm_cli.runners.tables import (
         HEADER,
         collect,
+        display_row,
         write_sweep_summaries,
         write_tables,
     )
@@ -170,6 +250,11 @@ def tables(
     target = out_dir or results_dir / "tables"
     written = write_tables(summaries, target)
     sweeps = write_sweep_summaries(results_dir)
+    if json_:
+        emit({"kind": "tables", "out_dir": target,
+              "tables": {t: [r.as_dict() for r in rows] for t, rows in written.items()},
+              "sweeps": {str(d): [r.as_dict() for r in rows] for d, rows in sweeps.items()}})
+        return
     con = console(quiet)
     for sweep_dir, sweep_rows in sweeps.items():
         con.print(summary_table(sweep_rows, title=f"Sweep {sweep_dir.name}: mean ± std "
@@ -184,7 +269,7 @@ def tables(
         for h in HEADER:
             t.add_column(h, justify="left" if h in ("run", "source") else "right")
         for r in rows:
-            t.add_row(*r, style="dim" if r[1] == "thesis" else None)
+            t.add_row(*display_row(r), style="dim" if r.source == "thesis" else None)
         con.print(t)
     con.print(f"wrote {len(written)} table(s) as Markdown and CSV under {target}")
 
@@ -195,41 +280,59 @@ def show(
     file: Annotated[Path, typer.Argument(help="A quadswarm result file (.h5).")],
     partial: Annotated[bool, typer.Option(
         "--partial", help="Allow a partial (unfinished) file.")] = False,
+    quiet: QuietOpt = False,
+    json_: JsonOpt = False,
 ) -> None:
-    """Summarise any result file: attributes, datasets, costs, metrics."""
-    from quadswarm_cli.report.console import console, kv_table
+    """Summarise any result file: attributes, datasets, costs, metrics.
+
+    Example: quadswarm show results/pso_30x100.h5
+    """
+    from quadswarm_cli.report.console import kv_table
     from quadswarm_cli.runners.show import summarize
 
-    con = console()
-    for title, items in summarize(file, partial_ok=partial).items():
+    sections = summarize(file, partial_ok=partial)
+    if json_:
+        emit({"kind": "show", "file": file, "sections": sections})
+        return
+    con = console(quiet)
+    for title, items in sections.items():
         con.print(kv_table(items, title=title))
 
 
 @app.command()
 @reports_errors
 def swarm(config: ConfigArg, set_: SetOpt = None, out: OutOpt = None,
-          quiet: QuietOpt = False) -> None:
-    """Run an APF-SMC swarm (kind: swarm); print metrics; check expect:, exit 1 if unmet."""
+          quiet: QuietOpt = False, json_: JsonOpt = False) -> None:
+    """Run an APF-SMC swarm (kind: swarm); print metrics; check expect:, exit 1 if unmet.
+
+    Example: quadswarm swarm formation   (four quadcopters take four nodes, Fig 4.4)
+    """
     from quadswarm_cli.config.loader import normalized_yaml
-    from quadswarm_cli.report.console import console, kv_table
+    from quadswarm_cli.report.console import kv_table
     from quadswarm_cli.report.progress import StepProgress
     from quadswarm_cli.runners.swarm import run_swarm
 
     cfg = _load(config, set_, "swarm")
     path = _output_path(config, cfg, out)
-    con = console(quiet)
     label = f"swarm {config.stem}"
-    with StepProgress(label, quiet, con, optimizer=False) as progress:
+    with StepProgress(label, quiet, optimizer=False) as progress:
         outcome = run_swarm(cfg, normalized_yaml(cfg), path, on_progress=progress.update)
-    con.print(kv_table({k: (f"{v:.4g}" if isinstance(v, float) else v)
-                        for k, v in outcome.summary.items()}, title="Swarm metrics"))
-    if outcome.checks:
-        con.print(kv_table({c.name: f"{'ok' if c.ok else 'FAILED'}: expected {c.expected}, "
-                            f"measured {c.measured}" for c in outcome.checks},
-                           title="Expectations"))
-    con.print(f"{outcome.elapsed_s:.2f} s; wrote {path}")
+    if json_:
+        emit({"kind": "swarm", "output": path, "elapsed_s": outcome.elapsed_s,
+              "metrics": outcome.summary, "ok": outcome.ok,
+              "expectations": [{"name": c.name, "expected": c.expected,
+                                "measured": c.measured, "ok": c.ok} for c in outcome.checks]})
+    else:
+        con = console(quiet)
+        con.print(kv_table({k: (f"{v:.4g}" if isinstance(v, float) else v)
+                            for k, v in outcome.summary.items()}, title="Swarm metrics"))
+        if outcome.checks:
+            con.print(kv_table({c.name: f"{'ok' if c.ok else 'FAILED'}: expected "
+                                f"{c.expected}, measured {c.measured}"
+                                for c in outcome.checks}, title="Expectations"))
+        con.print(f"{outcome.elapsed_s:.2f} s; wrote {path}")
     if not outcome.ok:
-        err_console.print("error: expectations not met (see above)")
+        err_console.print("error: expectations not met (see the expectations above)")
         raise typer.Exit(1)
 
 
@@ -249,8 +352,10 @@ def plot(
         "--animate", help="Also write an animated GIF of a swarm run.")] = False,
     quiet: QuietOpt = False,
 ) -> None:
-    """Draw every figure that fits the file's kind (tune, simulate, swarm)."""
-    from quadswarm_cli.report.console import console
+    """Draw every figure that fits the file's kind (tune, simulate, swarm).
+
+    Example: quadswarm plot results/failure.h5 --animate
+    """
     from quadswarm_cli.runners.plot import plot_file
 
     written = plot_file(file, out, fmt=fmt, partial_ok=partial, animate=animate)
@@ -267,19 +372,25 @@ def plot_apf(
     out: Annotated[Path | None, typer.Option(
         "--out", help="Figure file (default results/figures/<stem>_fig4.2_apf).")] = None,
     fmt: FormatOpt = "png",
+    quiet: QuietOpt = False,
 ) -> None:
-    """The potential along one axis for one agent and one node (Fig 4.2), de marked."""
+    """The potential along one axis for one agent and one node (Fig 4.2), de marked.
+
+    Example: quadswarm plot-apf formation
+    """
     from quadswarm_cli.runners.plot_apf import plot_apf as run
 
     cfg = _load(config, set_, "swarm")
     target = out or Path("results/figures") / f"{config.stem}_fig4.2_apf"
-    typer.echo(f"wrote {run(cfg, target, fmt)}")
+    console(quiet).print(f"wrote {run(cfg, target, fmt)}")
 
 
 @app.command()
 @reports_errors
 def sweep(
-    sweep_file: Annotated[Path, typer.Argument(help="Sweep YAML file.", show_default=False)],
+    sweep_file: Annotated[Path, typer.Argument(
+        help="Sweep YAML file, or the name of a shipped sweep (sweeps/quick).",
+        show_default=False)],
     dry_run: Annotated[bool, typer.Option(
         "--dry-run", help="List the runs (hash, overrides, seed); run and write nothing.")] = False,
     out_dir: Annotated[Path | None, typer.Option(
@@ -291,10 +402,21 @@ def sweep(
         "--workers", min=1, help="Worker processes of the local cluster (default: cores).")] = None,
     sync: Annotated[bool, typer.Option(
         "--sync", help="Run in this process, one run after another (no Dask).")] = False,
+    rerun_outdated: Annotated[bool, typer.Option(
+        "--rerun-outdated", help="Run again the finished runs made by another quadswarm "
+                                 "version (their files move to outdated/).")] = False,
+    keep_outdated: Annotated[bool, typer.Option(
+        "--keep-outdated", help="Keep the finished runs made by another quadswarm "
+                                "version as they are.")] = False,
     quiet: QuietOpt = False,
+    json_: JsonOpt = False,
 ) -> None:
-    """Run a grid of configs x seeds over Dask; resumable; runs.csv and a summary."""
-    from quadswarm_cli.report.console import console
+    """Run a grid of configs x seeds over Dask; resumable; runs.csv and a summary.
+
+    Example: quadswarm sweep sweeps/quick --dry-run, then without --dry-run
+    """
+    from quadswarm_cli.config.shipped import resolve
+    from quadswarm_cli.errors import ConfigError
     from quadswarm_cli.runners.sweep import default_sweep_dir, run_states, run_sweep
     from quadswarm_cli.sweep.aggregate import aggregate_sweep
     from quadswarm_cli.sweep.display import (
@@ -305,32 +427,109 @@ def sweep(
     )
     from quadswarm_cli.sweep.spec import load_sweep
 
-    plan = load_sweep(sweep_file)
+    if rerun_outdated and keep_outdated:
+        raise ConfigError("--rerun-outdated and --keep-outdated exclude each other")
+    plan = load_sweep(resolve(sweep_file))
     target = out_dir or default_sweep_dir(plan)
-    con = console(quiet)
+    con = console(quiet or json_)
     if dry_run:
-        con.print(plan_table(plan, run_states(plan, target)))
+        states = run_states(plan, target)
+        if json_:
+            emit({"kind": "sweep", "dry_run": True, "name": plan.name, "out_dir": target,
+                  "duplicates_dropped": plan.duplicates,
+                  "runs": [{"hash": r.hash, "overrides": r.overrides, "seed": r.seed,
+                            "state": states[r.hash]} for r in plan.runs]})
+            return
+        con.print(plan_table(plan, states))
         dropped = f"; {plan.duplicates} duplicate(s) dropped" if plan.duplicates else ""
         con.print(f"{len(plan.runs)} runs into {target}{dropped}; nothing written")
         return
+    policy = "rerun" if rerun_outdated else "keep" if keep_outdated else "ask"
     try:
-        with SweepProgress(f"sweep {plan.name}", quiet, con) as progress:
+        with SweepProgress(f"sweep {plan.name}", quiet) as progress:
             outcome = run_sweep(plan, target, engine="local-sync" if sync else "dask",
-                                scheduler=scheduler, workers=workers,
+                                scheduler=scheduler, workers=workers, outdated=policy,
                                 on_event=progress.update)
     except KeyboardInterrupt:
         err_console.print(f"interrupted: finished runs are kept in {target}; run the same "
-                          f"command again to resume: quadswarm sweep {sweep_file}")
+                          f"command again to resume: quadswarm sweep {sweep_file}",
+                          highlight=False)
         raise typer.Exit(130) from None
-    if outcome.done + outcome.skipped:
-        con.print(summary_table(aggregate_sweep(outcome.sweep_dir),
-                                title=f"Sweep {plan.name}: mean ± std over seeds"))
-    con.print(f"{outcome.total} runs: {outcome.done} done now, {outcome.skipped} already "
-              f"done, {len(outcome.failed)} failed ({outcome.elapsed_s:.1f} s on "
-              f"{outcome.engine}); wrote {outcome.index}")
+    summary = aggregate_sweep(outcome.sweep_dir) if outcome.done + outcome.skipped else []
+    if json_:
+        emit({"kind": "sweep", "dry_run": False, "name": plan.name,
+              "out_dir": outcome.sweep_dir, "index": outcome.index, "total": outcome.total,
+              "done": outcome.done, "skipped": outcome.skipped,
+              "failed": [{"hash": r.hash, "error": e} for r, e in outcome.failed],
+              "elapsed_s": outcome.elapsed_s, "engine": outcome.engine,
+              "summary": [r.as_dict() for r in summary]})
+    else:
+        if summary:
+            con.print(summary_table(summary, title=f"Sweep {plan.name}: mean ± std over seeds"))
+        con.print(f"{outcome.total} runs: {outcome.done} done now, {outcome.skipped} already "
+                  f"done, {len(outcome.failed)} failed ({outcome.elapsed_s:.1f} s on "
+                  f"{outcome.engine}); wrote {outcome.index}")
     if outcome.failed:
-        err_console.print(failures_table(outcome.failed))
+        if not quiet:
+            err_console.print(failures_table(outcome.failed))
         raise typer.Exit(1)
+
+
+@configs_app.callback()
+def configs_list(
+    ctx: typer.Context,
+    quiet: QuietOpt = False,
+    json_: JsonOpt = False,
+) -> None:
+    """List the shipped configs (usable by name: quadswarm tune pso_quick).
+
+    Example: quadswarm configs copy pso_30x100 my_configs/
+    """
+    if ctx.invoked_subcommand is not None:
+        return
+    from quadswarm_cli.config.shipped import shipped_dir, shipped_names
+
+    rows = _shipped_rows(shipped_names(), shipped_dir())
+    if json_:
+        emit({"kind": "configs", "dir": shipped_dir(), "configs": rows})
+        return
+    from quadswarm_cli.report.console import kv_table
+
+    con = console(quiet)
+    con.print(kv_table({r["name"]: f"{r['kind']:9} {r['summary']}" for r in rows},
+                       title=f"Shipped configs ({shipped_dir()})"))
+
+
+def _shipped_rows(names: list[str], root: Path) -> list[dict[str, str]]:
+    """Name, kind and the first comment line of each shipped config."""
+    import yaml
+
+    rows = []
+    for name in names:
+        text = (root / f"{name}.yaml").read_text(encoding="utf-8")
+        comment = next((ln.lstrip("# ").strip() for ln in text.splitlines()
+                        if ln.startswith("#")), "")
+        data = yaml.safe_load(text) or {}
+        kind = "sweep" if name.startswith("sweeps/") else str(data.get("kind", ""))
+        rows.append({"name": name, "kind": kind, "summary": comment})
+    return rows
+
+
+@configs_app.command("copy")
+@reports_errors
+def configs_copy(
+    name: Annotated[str, typer.Argument(help="A shipped config's name (quadswarm configs).")],
+    directory: Annotated[Path, typer.Argument(help="Where the copy goes.")] = Path("."),
+    quiet: QuietOpt = False,
+) -> None:
+    """Copy a shipped config out to edit (a sweep comes with its base config).
+
+    Example: quadswarm configs copy pso_30x100 . && quadswarm tune pso_30x100.yaml
+    """
+    from quadswarm_cli.config.shipped import copy_shipped
+
+    for p in copy_shipped(name, directory):
+        console(quiet).print(f"wrote {p}")
 
 
 @bench_app.command("flight")
@@ -340,9 +539,10 @@ def bench_flight(
     t_f: Annotated[float, typer.Option(min=0.01, help="Seconds simulated per timed call.")] = 2.0,
     repeats: Annotated[int, typer.Option(min=1, help="Timed calls (median).")] = 15,
     out_dir: Annotated[Path, typer.Option(help="Where the JSON goes.")] = Path("results/bench"),
+    quiet: QuietOpt = False,
 ) -> None:
     """Closed-loop flight throughput: numba kernel vs numpy reference."""
-    from quadswarm_cli.report.console import console, kv_table
+    from quadswarm_cli.report.console import kv_table
     from quadswarm_cli.runners.bench import bench_flight as run
     from quadswarm_cli.runners.bench import write_bench
 
@@ -350,8 +550,8 @@ def bench_flight(
     path = write_bench(result, out_dir)
     shown = {k: (f"{v:,.1f}" if isinstance(v, float) else v) for k, v in result.items()
              if not isinstance(v, (list, dict))}
-    console().print(kv_table(shown, title="bench flight"))
-    console().print(f"wrote {path}")
+    console(quiet).print(kv_table(shown, title="bench flight"))
+    console(quiet).print(f"wrote {path}")
 
 
 @bench_app.command("swarm")
@@ -359,19 +559,24 @@ def bench_flight(
 def bench_swarm(
     sparse_t_f: Annotated[float, typer.Option(
         min=0.1, help="Seconds simulated for the 10,000-agent case.")] = 10.0,
+    dense_agents: Annotated[int, typer.Option(
+        min=2, help="Agents of the all-pairs case (60 s simulated).")] = 1000,
+    sparse_agents: Annotated[int, typer.Option(
+        min=2, help="Agents of the communication-radius case.")] = 10_000,
     out_dir: Annotated[Path, typer.Option(help="Where the JSON goes.")] = Path("results/bench"),
+    quiet: QuietOpt = False,
 ) -> None:
     """Swarm throughput: 1,000 agents all-pairs, 10,000 with a radius, failure.yaml."""
-    from quadswarm_cli.report.console import console, kv_table
+    from quadswarm_cli.report.console import kv_table
     from quadswarm_cli.runners.bench import bench_swarm as run
     from quadswarm_cli.runners.bench import write_bench
 
-    result = run(sparse_t_f=sparse_t_f)
+    result = run(n_dense=dense_agents, n_sparse=sparse_agents, sparse_t_f=sparse_t_f)
     path = write_bench(result, out_dir)
     for case in ("dense", "sparse", "failure_yaml"):
-        console().print(kv_table({k: (f"{v:,.3g}" if isinstance(v, float) else v)
+        console(quiet).print(kv_table({k: (f"{v:,.3g}" if isinstance(v, float) else v)
                                   for k, v in result[case].items()}, title=f"bench swarm: {case}"))
-    console().print(f"wrote {path}")
+    console(quiet).print(f"wrote {path}")
 
 
 @bench_app.command("sweep")
@@ -385,9 +590,10 @@ def bench_sweep_cmd(
     repeats: Annotated[int, typer.Option(
         min=1, help="Alternating serial/parallel passes (best times kept).")] = 3,
     out_dir: Annotated[Path, typer.Option(help="Where the JSON goes.")] = Path("results/bench"),
+    quiet: QuietOpt = False,
 ) -> None:
     """Sweep throughput: the nine thesis configs (shortened) on a local cluster vs serial."""
-    from quadswarm_cli.report.console import console, kv_table
+    from quadswarm_cli.report.console import kv_table
     from quadswarm_cli.runners.bench import write_bench
     from quadswarm_cli.runners.sweep import bench_sweep
 
@@ -396,13 +602,13 @@ def bench_sweep_cmd(
     path = write_bench(result, out_dir)
     shown = {k: (f"{v:,.3f}" if isinstance(v, float) else v) for k, v in result.items()
              if not isinstance(v, (list, dict))}
-    console().print(kv_table(shown, title="bench sweep"))
-    console().print(f"wrote {path}")
+    console(quiet).print(kv_table(shown, title="bench sweep"))
+    console(quiet).print(f"wrote {path}")
 
 
 def main() -> None:
-    """Console-script entry point."""
-    app()
+    """Entry point of the ``quadswarm`` script and of ``python -m quadswarm_cli``."""
+    app(prog_name="quadswarm")
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ from rich.console import Console
 from rich.table import Table
 
 from quadswarm_cli.flight.params import CHANNELS, GAIN_NAMES
+from quadswarm_cli.report.progress import stdout_console
 from quadswarm_cli.tuning.cost import Evaluation
 
 
@@ -66,4 +67,4 @@ def kv_table(items: Mapping[str, object], title: str | None = None) -> Table:
 
 def console(quiet: bool = False) -> Console:
     """The output console (stdout); quiet prints nothing."""
-    return Console(quiet=quiet)
+    return stdout_console(quiet)

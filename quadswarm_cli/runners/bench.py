@@ -113,9 +113,8 @@ def _swarm_case(n: int, radius: float | None, t_f: float, seed: int = 0) -> dict
 def bench_swarm(n_dense: int = 1000, n_sparse: int = 10_000, sparse_t_f: float = 10.0,
                 radius: float = 6.0) -> dict:
     """Swarm simulation wall times against the issue's targets (simulation only)."""
-    from pathlib import Path as _Path
-
     from quadswarm_cli.config.loader import load, validate
+    from quadswarm_cli.config.shipped import shipped
     from quadswarm_cli.runners.swarm import setup_of
     from quadswarm_cli.swarm.simulate import simulate_swarm
 
@@ -130,9 +129,8 @@ def bench_swarm(n_dense: int = 1000, n_sparse: int = 10_000, sparse_t_f: float =
     timed(validate(_swarm_case(1200, radius, 0.05)))  # JIT warm-up of both kernels
     dense = validate(_swarm_case(n_dense, None, 60.0))
     sparse = validate(_swarm_case(n_sparse, radius, sparse_t_f))
-    root = _Path(__file__).resolve().parents[2]
-    failure = load(root / "configs" / "failure.yaml")
-    timed(load(root / "configs" / "failure.yaml", ["simulation.t_f=0.01"]))
+    failure = load(shipped("failure"))
+    timed(load(shipped("failure"), ["simulation.t_f=0.01"]))
     t_dense = timed(dense)
     t_sparse = timed(sparse)
     t_fail = timed(failure)

@@ -10,6 +10,7 @@ their checkpoints, so a killed sweep loses nothing but the steps in flight.
 from __future__ import annotations
 
 import contextlib
+import os
 import tempfile
 import time
 from collections.abc import Callable, Mapping
@@ -17,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+from quadswarm_cli import __version__
 from quadswarm_cli.errors import ConfigError
 from quadswarm_cli.sweep import files
 from quadswarm_cli.sweep.aggregate import write_sweep_summary
@@ -26,7 +28,10 @@ from quadswarm_cli.sweep.registry import RUNNERS, RunKind
 from quadswarm_cli.sweep.spec import RunSpec, SweepPlan, plan_sweep
 from quadswarm_cli.sweep.task import RunError, RunResult, RunTask, execute_run, existing_result
 
-RunState = Literal["done", "resume", "new"]
+RunState = Literal["done", "outdated", "resume", "new"]
+#: what to do with finished runs (or checkpoints) made by another quadswarm version
+OutdatedPolicy = Literal["ask", "rerun", "keep"]
+OUTDATED_DIR = "outdated"
 
 
 @dataclass(frozen=True)
@@ -85,18 +90,61 @@ def default_sweep_dir(plan: SweepPlan, results: Path = Path("results")) -> Path:
 
 
 def run_states(plan: SweepPlan, sweep_dir: Path) -> dict[str, RunState]:
-    """For each run (by hash): ``done`` (its file is complete), ``resume`` (a checkpoint
-    or a finished staged file exists) or ``new``. Reads files only."""
+    """For each run (by hash): ``done`` (its file is complete), ``outdated`` (complete or
+    checkpointed, but by another quadswarm version), ``resume`` (a checkpoint or a
+    finished staged file exists) or ``new``. Reads files only."""
     out: dict[str, RunState] = {}
+    stale = set(outdated_runs(plan, sweep_dir))
     for r in plan.runs:
         work = files.work_path(sweep_dir, r.hash)
-        if files.is_complete(files.final_path(sweep_dir, r.hash), r.config_yaml, r.kind):
+        if r.hash in stale:
+            out[r.hash] = "outdated"
+        elif files.is_complete(files.final_path(sweep_dir, r.hash), r.config_yaml, r.kind):
             out[r.hash] = "done"
-        elif work.exists() or work.with_name(work.name + ".partial").exists():
+        elif work.exists() or files.checkpoint_of(sweep_dir, r.hash).exists():
             out[r.hash] = "resume"
         else:
             out[r.hash] = "new"
     return out
+
+
+def _run_files(sweep_dir: Path, digest: str) -> list[Path]:
+    """The files a run may have left: final, staged, checkpoint."""
+    return [files.final_path(sweep_dir, digest), files.work_path(sweep_dir, digest),
+            files.checkpoint_of(sweep_dir, digest)]
+
+
+def outdated_runs(plan: SweepPlan, sweep_dir: Path) -> dict[str, str]:
+    """Runs whose existing file (finished, staged or checkpoint) was written by another
+    quadswarm version: ``{hash: that version}``."""
+    out = {}
+    for r in plan.runs:
+        for p in _run_files(sweep_dir, r.hash):
+            v = files.version_of(p) if p.exists() else None
+            if v is not None and v != __version__:
+                out[r.hash] = v
+                break
+    return out
+
+
+def _settle_outdated(plan: SweepPlan, sweep_dir: Path, policy: OutdatedPolicy) -> None:
+    """Apply ``policy`` to the runs made by another version: refuse (``ask``), move their
+    files to ``outdated/`` so they run again (``rerun``), or leave them (``keep``)."""
+    stale = outdated_runs(plan, sweep_dir)
+    if not stale or policy == "keep":
+        return
+    if policy == "ask":
+        versions = ", ".join(sorted(set(stale.values())))
+        raise ConfigError(
+            f"{len(stale)} run(s) in {sweep_dir} were made by quadswarm {versions}, not "
+            f"{__version__}: pass --rerun-outdated to run them again (their files move to "
+            f"{OUTDATED_DIR}/) or --keep-outdated to keep them", source=plan.source)
+    keep = sweep_dir / OUTDATED_DIR
+    keep.mkdir(parents=True, exist_ok=True)
+    for digest in stale:
+        for p in _run_files(sweep_dir, digest):
+            if p.exists():
+                os.replace(p, keep / p.name)
 
 
 def _row(run: RunSpec) -> IndexRow:
@@ -119,6 +167,7 @@ def run_sweep(
     retries: int = 1,
     kinds: Mapping[str, RunKind] | None = None,
     numba_threads: int | None = 1,
+    outdated: OutdatedPolicy = "ask",
     on_event: SweepCallback | None = None,
 ) -> SweepOutcome:
     """Run every run of ``plan`` not finished yet; write ``runs.csv`` and the summary.
@@ -142,6 +191,10 @@ def run_sweep(
         Runner of each kind (default: the registry).
     numba_threads:
         numba threads inside each run (1: the parallelism is over runs).
+    outdated:
+        Runs already made (or checkpointed) by another quadswarm version: ``"ask"``
+        raises :class:`ConfigError` naming them, ``"rerun"`` moves their files to
+        ``outdated/`` and runs them again, ``"keep"`` keeps them.
     on_event:
         Called with a :class:`SweepEvent` at the start and as each run ends.
     """
@@ -151,6 +204,7 @@ def run_sweep(
             raise ConfigError(f"no sweep runner for kind {r.kind!r}", path="kind",
                               source=plan.source)
     sweep_dir = Path(sweep_dir).resolve()
+    _settle_outdated(plan, sweep_dir, outdated)
     sweep_dir.mkdir(parents=True, exist_ok=True)
     index = sweep_dir / INDEX_NAME
     rows = {r.hash: _row(r) for r in plan.runs}
@@ -272,8 +326,6 @@ def bench_sweep(workers: int = 2, seeds: int = 2, t_f: float = 2.0, steps_diviso
     compute times summed (``run_compute_s_*``), whose growth from serial to
     parallel is the contention.
     """
-    import os
-
     from quadswarm_cli.runners.bench import machine
 
     load_before = os.getloadavg()

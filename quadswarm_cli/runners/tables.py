@@ -74,34 +74,73 @@ def collect(results_dir: Path) -> list[TuneSummary]:
 
 
 HEADER = ["run", "source", *GAIN_NAMES, "J", "J of thesis gains", "wall time", "speed-up"]
+#: CSV columns: numbers stay numbers (seconds, ratio, full-precision gains)
+CSV_HEADER = ["run", "source", "particles", "steps", *GAIN_NAMES, "J", "J_thesis_gains",
+              "wall_time_s", "speedup"]
+
+
+@dataclass(frozen=True)
+class TableRow:
+    """One row of a thesis table: a run of ours, or the thesis's own (``source ==
+    "thesis"``; then ``J``, ``J_thesis_gains`` and ``speedup`` are ``None``)."""
+
+    particles: int
+    steps: int
+    source: str
+    gains: tuple[float, ...]
+    J: float | None
+    J_thesis_gains: float | None
+    wall_time_s: float
+    speedup: float | None
+
+    @property
+    def run(self) -> str:
+        return f"N={self.particles}, kf={self.steps}"
+
+    def as_dict(self) -> dict[str, object]:
+        return dict(zip(CSV_HEADER, self.csv_cells(), strict=True))
+
+    def csv_cells(self) -> list[object]:
+        return [self.run, self.source, self.particles, self.steps, *self.gains, self.J,
+                self.J_thesis_gains, self.wall_time_s, self.speedup]
 
 
 def _fmt_time(seconds: float) -> str:
     return f"{seconds / 3600:.2f} h" if seconds >= 3600 else f"{seconds:.1f} s"
 
 
-def table_rows(summaries: list[TuneSummary], table: str) -> list[list[str]]:
+def display_row(r: TableRow) -> list[str]:
+    """The row as shown in the terminal and in Markdown (rounded, with units)."""
+    def opt(v: float | None, fmt: str) -> str:
+        return "" if v is None else format(v, fmt)
+
+    return [r.run, r.source, *(f"{g:.4g}" for g in r.gains), opt(r.J, ".5g"),
+            opt(r.J_thesis_gains, ".5g"), _fmt_time(r.wall_time_s),
+            "" if r.speedup is None else f"{r.speedup:,.0f}x"]
+
+
+def table_rows(summaries: list[TuneSummary], table: str) -> list[TableRow]:
     """Rows of one thesis table: ours (per file) beside the thesis's run with the same
     N and kf; runs of ours with an (N, kf) the thesis did not use come last."""
     mine = [s for s in summaries if s.table == table]
     shapes = [(r.particles, r.steps) for r in thesis.runs_of(table)]
     extra = sorted({(s.particles, s.steps) for s in mine} - set(shapes))
-    rows: list[list[str]] = []
+    rows: list[TableRow] = []
     for n, kf in shapes + extra:
         run = thesis.match(table, n, kf)
         ours = sorted((s for s in mine if (s.particles, s.steps) == (n, kf)),
                       key=lambda s: (s.optimizer, s.seed))
-        label = f"N={n}, kf={kf}"
         for s in ours:
-            speedup = f"{run.hours * 3600 / s.elapsed_s:,.0f}x" if run else ""
-            j_thesis = s.thesis_costs.get((n, kf))
-            rows.append([label, f"quadswarm {s.optimizer} seed {s.seed}",
-                         *(f"{g:.4g}" for g in s.gains), f"{s.cost:.5g}",
-                         "" if j_thesis is None else f"{j_thesis:.5g}",
-                         _fmt_time(s.elapsed_s), speedup])
+            rows.append(TableRow(
+                particles=n, steps=kf, source=f"quadswarm {s.optimizer} seed {s.seed}",
+                gains=tuple(float(g) for g in s.gains), J=s.cost,
+                J_thesis_gains=s.thesis_costs.get((n, kf)), wall_time_s=s.elapsed_s,
+                speedup=run.hours * 3600 / s.elapsed_s if run else None))
         if run is not None:
-            rows.append([label, "thesis", *(f"{g:.4g}" for g in run.gains), "", "",
-                         f"{run.hours:.2f} h", ""])
+            rows.append(TableRow(particles=n, steps=kf, source="thesis",
+                                 gains=tuple(float(g) for g in run.gains), J=None,
+                                 J_thesis_gains=None, wall_time_s=run.hours * 3600,
+                                 speedup=None))
     return rows
 
 
@@ -109,22 +148,25 @@ NOTE = ("J: the run's best cost; J of thesis gains: the thesis's gains for the s
         "flown under the same config; speed-up: thesis hours over our wall time.")
 
 
-def to_markdown(title: str, rows: list[list[str]]) -> str:
+def to_markdown(title: str, rows: list[TableRow]) -> str:
     lines = [f"## {title}", "", NOTE, "", "| " + " | ".join(HEADER) + " |",
              "|" + "---|" * len(HEADER)]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    lines += ["| " + " | ".join(display_row(r)) + " |" for r in rows]
     return "\n".join(lines) + "\n"
 
 
-def to_csv(rows: list[list[str]]) -> str:
+def to_csv(rows: list[TableRow]) -> str:
+    """Numbers as numbers: gains and J at full precision (``repr``), seconds, ratio."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(HEADER)
-    w.writerows(rows)
+    w.writerow(CSV_HEADER)
+    for r in rows:
+        w.writerow(["" if v is None else repr(v) if isinstance(v, float) else v
+                    for v in r.csv_cells()])
     return buf.getvalue()
 
 
-def write_tables(summaries: list[TuneSummary], out_dir: Path) -> dict[str, list[list[str]]]:
+def write_tables(summaries: list[TuneSummary], out_dir: Path) -> dict[str, list[TableRow]]:
     """Write ``table_3_X.md`` and ``.csv`` for every table with at least one run of ours."""
     out_dir.mkdir(parents=True, exist_ok=True)
     written = {}

@@ -48,6 +48,12 @@ class SummaryRow:
     def label(self) -> str:
         return overrides_label(self.overrides)
 
+    def as_dict(self) -> dict[str, Any]:
+        """Plain data (for ``--json``)."""
+        return {"configuration": self.label, "overrides": self.overrides,
+                "seeds": list(self.seeds), "failed": self.failed, "mean": self.mean,
+                "std": self.std}
+
 
 def aggregate_sweep(sweep_dir: Path) -> list[SummaryRow]:
     """Mean and standard deviation over seeds of every metric, per configuration.

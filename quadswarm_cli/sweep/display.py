@@ -3,17 +3,17 @@
 from __future__ import annotations
 
 import math
-import sys
-import time
 
-from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.markup import escape
+from rich.progress import ProgressColumn, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from quadswarm_cli.report.progress import CountColumn, LiveProgress
 from quadswarm_cli.sweep.aggregate import SummaryRow
 from quadswarm_cli.sweep.spec import RunSpec, SweepPlan
 
-STATE_TEXT = {"done": "done (skip)", "resume": "resume", "new": "new"}
+STATE_TEXT = {"done": "done (skip)", "outdated": "outdated (other version)",
+              "resume": "resume", "new": "new"}
 
 
 def plan_table(plan: SweepPlan, states: dict[str, str] | None = None) -> Table:
@@ -75,71 +75,41 @@ def _eta(event) -> str:
     return f"{event.seconds / event.finished * left:.0f} s"
 
 
-class SweepProgress:
-    """``with SweepProgress(name, quiet, console) as p: run_sweep(..., on_event=p.update)``.
+class SweepProgress(LiveProgress):
+    """``with SweepProgress(name, quiet) as p: run_sweep(..., on_event=p.update)``.
 
     A bar of runs done/total with failures and ETA on a terminal; one plain
-    line per finished run otherwise; failures are printed as they happen.
+    line per finished run otherwise; failures are printed as they happen. All
+    on stderr.
     """
 
-    def __init__(self, label: str, quiet: bool = False, console: Console | None = None):
-        self.label = label
-        self.quiet = quiet
-        self.console = console or Console()
-        self.live = self.console.is_terminal and not quiet
-        self._progress: Progress | None = None
-        self._task = None
-        self._t0 = time.perf_counter()
+    def columns(self) -> list[ProgressColumn]:
+        return [CountColumn("runs", before=False), TextColumn("{task.fields[failed]}"),
+                TimeElapsedColumn(), TextColumn("ETA {task.fields[eta]}")]
 
-    def __enter__(self) -> SweepProgress:
-        if self.live:
-            self._progress = Progress(
-                TextColumn("[bold]{task.description}"),
-                BarColumn(),
-                TextColumn("{task.completed:.0f}/{task.total:.0f} runs"),
-                TextColumn("{task.fields[failed]}"),
-                TimeElapsedColumn(),
-                TextColumn("ETA {task.fields[eta]}"),
-                console=self.console,
-            )
-            self._progress.__enter__()
-            self._task = self._progress.add_task(self.label, total=None, failed="", eta="-")
-        return self
+    def fields(self) -> dict[str, str]:
+        return {"failed": "", "eta": "-"}
 
     def update(self, event) -> None:
         """Take a :class:`~quadswarm_cli.runners.sweep.SweepEvent`."""
         total = event.total
         completed = event.skipped + event.finished
-        failed = f"[red]{event.failed} failed[/red]" if event.failed else ""
-        if event.kind == "failed" and not self.quiet:
+        if event.kind == "failed":
             r = event.run
             seed = "" if r.seed is None else f" seed={r.seed}"
-            self._print(f"[red]FAILED[/red] {r.hash} ({r.label}{seed}): {event.error}")
-        if self._progress is not None:
-            self._progress.update(self._task, completed=completed, total=total,
-                                  failed=failed, eta=_eta(event))
-            return
-        if self.quiet:
-            return
-        if event.kind == "start":
-            print(f"{self.label}: {total} runs, {event.skipped} already done, "
-                  f"{event.to_run} to run on {event.engine}", file=sys.stdout, flush=True)
+            self.line(f"[red]FAILED[/red] {r.hash} ({escape(r.label)}{seed}): "
+                      f"{escape(str(event.error))}", markup=True)
+        if self.live:
+            failed = f"[red]{event.failed} failed[/red]" if event.failed else ""
+            self.advance(completed, total, failed=failed, eta=_eta(event))
+        elif event.kind == "start":
+            self.line(f"{self.label}: {total} runs, {event.skipped} already done, "
+                      f"{event.to_run} to run on {event.engine}")
         elif event.kind == "done":
             r = event.run
             seed = "" if r.seed is None else f" seed={r.seed}"
             cost = event.result.best_cost
             shown = "" if cost is None else f"  best {cost:.6g}"
-            print(f"{self.label}: {completed}/{total} runs ({event.failed} failed)  "
-                  f"done {r.hash} ({r.label}{seed}) in {event.result.elapsed_s:.1f} s{shown}  "
-                  f"elapsed {event.seconds:.1f} s  eta {_eta(event)}",
-                  file=sys.stdout, flush=True)
-
-    def _print(self, text: str) -> None:
-        if self._progress is not None:
-            self._progress.console.print(text, highlight=False)
-        else:
-            self.console.print(text, highlight=False, soft_wrap=True)
-
-    def __exit__(self, *exc: object) -> None:
-        if self._progress is not None:
-            self._progress.__exit__(*exc)
+            self.line(f"{self.label}: {completed}/{total} runs ({event.failed} failed)  "
+                      f"done {r.hash} ({r.label}{seed}) in {event.result.elapsed_s:.1f} s"
+                      f"{shown}  elapsed {event.seconds:.1f} s  eta {_eta(event)}")

@@ -48,11 +48,29 @@ def stamp(path: Path, attrs: dict[str, object]) -> None:
 
 
 def root_facts(path: Path) -> tuple[str, float, dict[str, object]]:
-    """``(kind, elapsed_s, worker facts)`` of a finished result file."""
+    """``(kind, elapsed_s, worker facts)`` of a finished result file; the facts include
+    ``quadswarm_version``, the version that made it."""
     with open_result(path) as f:
         worker = {k.removeprefix(WORKER_PREFIX): _plain(v) for k, v in f.attrs.items()
                   if k.startswith(WORKER_PREFIX)}
+        worker["quadswarm_version"] = str(f.attrs["quadswarm_version"])
         return str(f.attrs["kind"]), float(f.attrs.get("elapsed_s", float("nan"))), worker
+
+
+def version_of(path: Path) -> str | None:
+    """The quadswarm version that wrote a result file or checkpoint (``None`` if the file
+    is missing or unreadable)."""
+    try:
+        with open_result(path, partial_ok=True) as f:
+            return str(f.attrs["quadswarm_version"])
+    except (ResultFileError, OSError, KeyError):
+        return None
+
+
+def checkpoint_of(sweep_dir: Path, digest: str) -> Path:
+    """The checkpoint of a staged run (``work/<hash>.h5.partial``)."""
+    work = work_path(sweep_dir, digest)
+    return work.with_name(work.name + ".partial")
 
 
 def _plain(v: object) -> object:

@@ -4,7 +4,8 @@ Columns: ``hash`` (the result file's name), ``overrides`` (JSON, without the
 seed), ``seed``, ``status`` (``done``, ``failed`` or ``pending``),
 ``elapsed_s`` (the run's compute time), ``best_cost``, ``error``, and where
 it ran: ``worker_host``, ``worker_pid``, ``python``, ``numpy``, ``numba``,
-``numba_threads`` (threads of the run's numba kernels).
+``numba_threads`` (threads of the run's numba kernels), and
+``quadswarm_version``, the version that made the run's file.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ class IndexRow:
     numpy: str = ""
     numba: str = ""
     numba_threads: int | None = None
+    quadswarm_version: str = ""
 
     def set_worker(self, worker: dict[str, object]) -> None:
         self.worker_host = str(worker.get("host", ""))
@@ -46,6 +48,7 @@ class IndexRow:
         self.numba = str(worker.get("numba", ""))
         threads = worker.get("numba_threads")
         self.numba_threads = int(threads) if threads not in (None, "") else None  # type: ignore[arg-type]
+        self.quadswarm_version = str(worker.get("quadswarm_version", ""))
 
 
 COLUMNS = [f.name for f in fields(IndexRow)]
@@ -89,5 +92,6 @@ def read_index(path: Path) -> list[IndexRow]:
                 worker_pid=num(d.get("worker_pid", ""), int),
                 python=d.get("python", ""), numpy=d.get("numpy", ""),
                 numba=d.get("numba", ""), numba_threads=num(d.get("numba_threads", ""), int),
+                quadswarm_version=d.get("quadswarm_version", ""),
             ))
     return out

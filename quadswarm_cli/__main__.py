@@ -1,0 +1,5 @@
+"""``python -m quadswarm_cli``: the ``quadswarm`` command."""
+
+from quadswarm_cli.cli import main
+
+main()

@@ -1,0 +1,78 @@
+"""The configs shipped with quadswarm, found from any directory.
+
+The repository's top-level ``configs/`` is the only copy. A wheel carries it as
+the package data ``quadswarm_cli/configs/``; a source checkout (or an editable
+install) finds it beside the package. A config argument that is not an
+existing file but the name of a shipped config (``pso_30x100``,
+``sweeps/quick``, with or without ``.yaml``) means the shipped file.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import quadswarm_cli
+from quadswarm_cli.errors import ConfigError
+
+_PACKAGE = Path(quadswarm_cli.__file__).resolve().parent
+
+
+def shipped_dir() -> Path:
+    """The directory of the shipped configs (package data, else the source tree's)."""
+    for candidate in (_PACKAGE / "configs", _PACKAGE.parent / "configs"):
+        if candidate.is_dir():
+            return candidate
+    raise ConfigError("the shipped configs are missing from this installation "
+                      f"(looked in {_PACKAGE / 'configs'} and {_PACKAGE.parent / 'configs'})")
+
+
+def shipped_names() -> list[str]:
+    """Every shipped config's name (``pso_30x100``, ``sweeps/quick``), sorted."""
+    root = shipped_dir()
+    return sorted(p.relative_to(root).with_suffix("").as_posix()
+                  for p in root.rglob("*.yaml"))
+
+
+def shipped(name: str) -> Path:
+    """The shipped config called ``name`` (``.yaml`` optional)."""
+    stem = name.removesuffix(".yaml")
+    if stem in shipped_names():
+        return shipped_dir() / f"{stem}.yaml"
+    raise ConfigError(f"no shipped config named {name!r}; `quadswarm configs` lists them")
+
+
+def resolve(arg: str | Path) -> Path:
+    """``arg`` itself if it exists, else the shipped config of that name, else ``arg``
+    (so that the loader reports the missing file)."""
+    path = Path(arg)
+    if path.exists():
+        return path
+    stem = str(arg).removesuffix(".yaml")
+    if stem in shipped_names():
+        return shipped_dir() / f"{stem}.yaml"
+    return path
+
+
+_SWEEP_BASE = re.compile(r"^base:\s*\.\./(?P<name>[\w.-]+\.yaml)\s*$", re.MULTILINE)
+
+
+def copy_shipped(name: str, target_dir: Path) -> list[Path]:
+    """Copy a shipped config into ``target_dir`` (made if missing) to edit; refuse to
+    overwrite. A sweep comes with its base config, and its ``base:`` is pointed at the
+    copy beside it. Returns the files written."""
+    source = shipped(name)
+    target_dir = Path(target_dir)
+    texts = {source.name: source.read_text(encoding="utf-8")}
+    base = _SWEEP_BASE.search(texts[source.name]) if source.parent.name == "sweeps" else None
+    if base is not None:
+        texts[source.name] = _SWEEP_BASE.sub(f"base: {base['name']}", texts[source.name])
+        texts[base["name"]] = (shipped_dir() / base["name"]).read_text(encoding="utf-8")
+    targets = [target_dir / n for n in texts]
+    for t in targets:
+        if t.exists():
+            raise ConfigError(f"{t} exists; remove it or copy into another directory")
+    target_dir.mkdir(parents=True, exist_ok=True)
+    for t in targets:
+        t.write_text(texts[t.name], encoding="utf-8")
+    return targets

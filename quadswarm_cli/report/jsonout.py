@@ -1,0 +1,62 @@
+"""``--json``: one JSON document on stdout, strict (no NaN), for scripts."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def jsonable(value: Any) -> Any:
+    """Plain JSON types: numpy scalars and arrays to numbers and lists, paths to strings,
+    non-finite floats to ``null``."""
+    if isinstance(value, Mapping):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return jsonable(value.tolist())
+    if isinstance(value, np.generic):
+        return jsonable(value.item())
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, Path):
+        return str(value)
+    if value is None or isinstance(value, (bool, int, str)):
+        return value
+    return str(value)
+
+
+def emit(document: Mapping[str, Any]) -> None:
+    """Write ``document`` as one JSON document (and a newline) on stdout."""
+    sys.stdout.write(json.dumps(jsonable(document), allow_nan=False, indent=2) + "\n")
+    sys.stdout.flush()
+
+
+def evaluation_doc(ev: Any, j: int = 0) -> dict[str, Any]:
+    """A cost evaluation of gain set ``j``: total, diverged, settled and every term per
+    channel, weighted and raw (:class:`~quadswarm_cli.tuning.cost.Evaluation`)."""
+    from quadswarm_cli.flight.params import CHANNELS
+
+    def per_channel(values: np.ndarray) -> dict[str, float]:
+        return {ch: float(values[j, c]) for c, ch in enumerate(CHANNELS)}
+
+    return {
+        "total": float(ev.total[j]),
+        "diverged": bool(ev.diverged[j]),
+        "settled": {ch: bool(ev.settled[j, c]) for c, ch in enumerate(CHANNELS)},
+        "weighted": {term: per_channel(v) for term, v in ev.weighted.items()},
+        "raw": {term: per_channel(v) for term, v in ev.terms.items()},
+    }
+
+
+def gains_doc(gains: Any) -> dict[str, float]:
+    """``{k_z: ..., ...}`` in the gain order."""
+    from quadswarm_cli.flight.params import GAIN_NAMES
+
+    return {n: float(g) for n, g in zip(GAIN_NAMES, np.asarray(gains), strict=True)}
