@@ -88,12 +88,6 @@ def emit(document: dict[str, Any]) -> None:
     write(document)
 
 
-def evaluation_doc(ev: Any) -> dict[str, Any]:
-    from quadswarm_cli.report.jsonout import evaluation_doc as doc
-
-    return doc(ev)
-
-
 def gains_doc(gains: Any) -> dict[str, float]:
     from quadswarm_cli.report.jsonout import gains_doc as doc
 
@@ -155,21 +149,21 @@ def simulate(config: ConfigArg, set_: SetOpt = None, out: OutOpt = None,
 
     Example: quadswarm simulate thesis_gains --set simulation.t_f=5
     """
-    from quadswarm_cli.config.loader import normalized_yaml
+    from quadswarm_cli import api
     from quadswarm_cli.report.console import cost_table, raw_terms_table
-    from quadswarm_cli.runners.simulate import run_simulate
 
     cfg = _load(config, set_, "simulate")
     path = _output_path(config, cfg, out)
-    outcome = run_simulate(cfg, normalized_yaml(cfg), path)
+    result = api.simulate(cfg)
+    result.save(path)
     if json_:
-        emit({"kind": "simulate", "output": path, "elapsed_s": outcome.elapsed_s,
-              "cost": evaluation_doc(outcome.evaluation)})
+        emit({"kind": "simulate", "output": path, "elapsed_s": result.elapsed_s,
+              "cost": result.cost.as_dict()})
         return
     con = console(quiet)
-    con.print(raw_terms_table(outcome.evaluation))
-    con.print(cost_table(outcome.evaluation))
-    con.print(f"wrote {path} ({outcome.elapsed_s:.2f} s)")
+    con.print(raw_terms_table(result.cost))
+    con.print(cost_table(result.cost))
+    con.print(f"wrote {path} ({result.elapsed_s:.2f} s)")
 
 
 @app.command()
@@ -190,34 +184,35 @@ def tune(
     Example: quadswarm tune pso_quick --out quick.h5   (a few seconds);
     quadswarm tune configs/pso_30x100.yaml  (the thesis's final setup, ~20 s)
     """
-    from quadswarm_cli.config.loader import normalized_yaml
+    from quadswarm_cli import api
     from quadswarm_cli.report.console import cost_table, gains_table
     from quadswarm_cli.report.progress import StepProgress
-    from quadswarm_cli.runners.tune import run_tune
+    from quadswarm_cli.results import partial_path
 
     cfg = _load(config, set_, "tune")
     path = _output_path(config, cfg, out)
     label = f"{cfg.optimizer} {cfg.pso.particles}x{cfg.pso.steps}"
     try:
         with StepProgress(label, quiet) as progress:
-            outcome = run_tune(cfg, normalized_yaml(cfg), path, resume=resume, fresh=fresh,
-                               on_step=progress.update)
+            result = api.tune(cfg, checkpoint=partial_path(path), resume=resume, fresh=fresh,
+                              progress=progress.update)
     except KeyboardInterrupt:
         err_console.print(f"interrupted: the last finished step is in {path}.partial; "
                           f"continue with: quadswarm tune {config} --resume", highlight=False)
         raise typer.Exit(130) from None
+    result.save(path)
     if json_:
-        emit({"kind": "tune", "output": path, "optimizer": cfg.optimizer, "seed": cfg.seed,
-              "best_gains": gains_doc(outcome.best_gains),
-              "best_cost": evaluation_doc(outcome.best), "evaluations": outcome.evaluations,
-              "simulations": outcome.simulations, "elapsed_s": outcome.elapsed_s,
-              "resumed": outcome.resumed})
+        emit({"kind": "tune", "output": path, "optimizer": result.optimizer,
+              "seed": result.seed, "best_gains": gains_doc(result.best_gains),
+              "best_cost": result.best_cost.as_dict(), "evaluations": result.evaluations,
+              "simulations": result.simulations, "elapsed_s": result.elapsed_s,
+              "resumed": result.sessions > 1})
         return
     con = console(quiet)
-    con.print(gains_table({"best": outcome.best_gains}, title=f"Best gains ({label})"))
-    con.print(cost_table(outcome.best))
-    con.print(f"{outcome.evaluations} evaluations, {outcome.simulations} flights in "
-              f"{outcome.elapsed_s:.2f} s; wrote {path}")
+    con.print(gains_table({"best": result.best_gains}, title=f"Best gains ({label})"))
+    con.print(cost_table(result.best_cost))
+    con.print(f"{result.evaluations} evaluations, {result.simulations} flights in "
+              f"{result.elapsed_s:.2f} s; wrote {path}")
 
 
 @app.command()
@@ -236,7 +231,6 @@ def tables(
     """
     from rich.table import Table
 
-    from quadswarm_cli.report import thesis
     from quadswarm_cli.runners.tables import (
         HEADER,
         collect,
@@ -245,6 +239,7 @@ def tables(
         write_tables,
     )
     from quadswarm_cli.sweep.display import summary_table
+    from quadswarm_cli.tuning import thesis
 
     summaries = collect(results_dir)
     target = out_dir or results_dir / "tables"
@@ -288,15 +283,16 @@ def show(
     Example: quadswarm show results/pso_30x100.h5
     """
     from quadswarm_cli.report.console import kv_table
-    from quadswarm_cli.runners.show import summarize
+    from quadswarm_cli.results.describe import describe
 
-    sections = summarize(file, partial_ok=partial)
+    sections = describe(file, partial_ok=partial)
     if json_:
         emit({"kind": "show", "file": file, "sections": sections})
         return
     con = console(quiet)
     for title, items in sections.items():
-        con.print(kv_table(items, title=title))
+        con.print(kv_table({k: f"{v:.6g}" if isinstance(v, float) else v
+                            for k, v in items.items()}, title=title))
 
 
 @app.command()
@@ -307,31 +303,31 @@ def swarm(config: ConfigArg, set_: SetOpt = None, out: OutOpt = None,
 
     Example: quadswarm swarm formation   (four quadcopters take four nodes, Fig 4.4)
     """
-    from quadswarm_cli.config.loader import normalized_yaml
+    from quadswarm_cli import api
     from quadswarm_cli.report.console import kv_table
     from quadswarm_cli.report.progress import StepProgress
-    from quadswarm_cli.runners.swarm import run_swarm
 
     cfg = _load(config, set_, "swarm")
     path = _output_path(config, cfg, out)
     label = f"swarm {config.stem}"
     with StepProgress(label, quiet, optimizer=False) as progress:
-        outcome = run_swarm(cfg, normalized_yaml(cfg), path, on_progress=progress.update)
+        result = api.swarm(cfg, progress=progress.update)
+    result.save(path)
     if json_:
-        emit({"kind": "swarm", "output": path, "elapsed_s": outcome.elapsed_s,
-              "metrics": outcome.summary, "ok": outcome.ok,
+        emit({"kind": "swarm", "output": path, "elapsed_s": result.elapsed_s,
+              "metrics": result.metrics, "ok": result.ok,
               "expectations": [{"name": c.name, "expected": c.expected,
-                                "measured": c.measured, "ok": c.ok} for c in outcome.checks]})
+                                "measured": c.measured, "ok": c.ok} for c in result.checks]})
     else:
         con = console(quiet)
         con.print(kv_table({k: (f"{v:.4g}" if isinstance(v, float) else v)
-                            for k, v in outcome.summary.items()}, title="Swarm metrics"))
-        if outcome.checks:
+                            for k, v in result.metrics.items()}, title="Swarm metrics"))
+        if result.checks:
             con.print(kv_table({c.name: f"{'ok' if c.ok else 'FAILED'}: expected "
                                 f"{c.expected}, measured {c.measured}"
-                                for c in outcome.checks}, title="Expectations"))
-        con.print(f"{outcome.elapsed_s:.2f} s; wrote {path}")
-    if not outcome.ok:
+                                for c in result.checks}, title="Expectations"))
+        con.print(f"{result.elapsed_s:.2f} s; wrote {path}")
+    if not result.ok:
         err_console.print("error: expectations not met (see the expectations above)")
         raise typer.Exit(1)
 
@@ -356,7 +352,7 @@ def plot(
 
     Example: quadswarm plot results/failure.h5 --animate
     """
-    from quadswarm_cli.runners.plot import plot_file
+    from quadswarm_cli.report.plots import plot_file
 
     written = plot_file(file, out, fmt=fmt, partial_ok=partial, animate=animate)
     con = console(quiet)

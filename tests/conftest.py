@@ -28,3 +28,22 @@ def invoke(runner: CliRunner, *args: str):
     from quadswarm_cli.cli import app
 
     return runner.invoke(app, [str(a) for a in args], catch_exceptions=False)
+
+
+def run_tune(cfg, config_yaml=None, out=None, on_step=None, **options):
+    """What ``quadswarm tune`` does: tune checkpointed in ``<out>.partial``, save ``out``."""
+    from quadswarm_cli.api import tune
+    from quadswarm_cli.results import partial_path
+
+    result = tune(cfg, checkpoint=partial_path(out), progress=on_step, **options)
+    result.save(out)
+    return result
+
+
+def run_swarm(cfg, config_yaml=None, out=None):
+    """What ``quadswarm swarm`` does: run, save ``out``."""
+    from quadswarm_cli.api import swarm
+
+    result = swarm(cfg)
+    result.save(out)
+    return result

@@ -9,6 +9,8 @@ import numpy as np
 
 #: Root attributes that hold wall-clock facts, not results.
 TIMING_ATTRS = {"created", "started", "finished", "elapsed_s", "sessions"}
+#: HDF5 dimension-scale bookkeeping: object references, compared as the dimension names
+SCALE_ATTRS = {"DIMENSION_LIST", "REFERENCE_LIST"}
 
 
 def contents(path: Path, skip_prefix: str | None = None) -> dict[str, object]:
@@ -24,8 +26,10 @@ def contents(path: Path, skip_prefix: str | None = None) -> dict[str, object]:
         def visit(name: str, obj: object) -> None:
             if isinstance(obj, h5py.Dataset):
                 out[name] = obj[...]
+                out[f"{name}@dims"] = [[s.name for s in d.values()] for d in obj.dims]
             for k, v in obj.attrs.items():
-                out[f"{name}@{k}"] = v
+                if k not in SCALE_ATTRS:
+                    out[f"{name}@{k}"] = v
 
         f.visititems(visit)
     return out

@@ -53,12 +53,11 @@ def test_simulate_writes_the_documented_file(runner, tmp_path):
             assert g["y"].shape == (2001, 4) and g["u"].shape == (2001, 4)
         step_y = f["response/step/y"][...]
         assert np.abs(step_y[-1] - 1.0).max() < 0.05  # it flew the step
-        cost = dict(f["cost"].attrs)
-        terms = [v for k, v in cost.items() if k[:4] in ("tau_", "E_z", "T_z", "W_z", "V_z")]
-        assert cost["total"] > 0 and terms
-        parts = sum(v for k, v in cost.items()
-                    if k.split("_")[0] in ("tau", "E", "T", "W", "V") and not k.startswith("raw"))
-        assert parts == pytest.approx(cost["total"], rel=1e-9)
+        total = f["cost"].attrs["total"]
+        terms = [t.decode() for t in f["cost/term"][...]]
+        assert total > 0 and terms == ["tau", "E", "T", "W", "V"]
+        assert f["cost/weighted"].shape == (5, 4) == f["cost/raw"].shape
+        assert f["cost/weighted"][...].sum() == pytest.approx(total, rel=1e-9)
     assert not list(tmp_path.glob("*.tmp"))
 
 

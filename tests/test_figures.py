@@ -3,8 +3,8 @@
 Checks what was plotted (line data against the datasets, axes and line counts,
 labels with units, log scale), not pixels; and that every written file is a
 valid PNG/PDF/SVG/GIF. Tune and simulate files are real (a tiny run through the
-CLI); swarm files are synthetic, written with h5py in the layout the swarm
-writer will use (see :func:`write_swarm`).
+CLI); swarm files are synthetic result objects saved through the results layer
+(see :func:`write_swarm`).
 """
 
 from __future__ import annotations
@@ -23,16 +23,15 @@ from quadswarm_cli.config.loader import load, normalized_yaml
 from quadswarm_cli.errors import ConfigError, ResultFileError
 from quadswarm_cli.flight.params import GAIN_NAMES
 from quadswarm_cli.report import figures
-from quadswarm_cli.runners.plot import (
+from quadswarm_cli.report.plots import (
     MAX_AGENTS,
     check_format,
     figures_of,
     plot_file,
     result_stem,
 )
-from quadswarm_cli.runners.tune import run_tune
 
-from .conftest import invoke
+from .conftest import invoke, run_tune
 
 TUNE = "kind: tune\npso: {particles: 4, steps: 3}\nsimulation: {t_f: 0.5, dt: 0.002}\n"
 SIMULATE = """\
@@ -137,31 +136,22 @@ def write_swarm(path: Path, *, n: int = 4, m: int = 2, samples: int = 121, t_f: 
                 min_d[k] = dd[np.triu_indices(len(p), 1)].min()
     centroid = np.linalg.norm(pos.mean(axis=1) - node_pos.mean(axis=1), axis=1)
     k_min = int(np.nanargmin(min_d)) if np.isfinite(min_d).any() else 0
-    with h5py.File(path, "w") as f:
-        f.attrs.update({
-            "kind": "swarm", "config": yaml.safe_dump({"kind": "swarm", "agents": n}),
-            "quadswarm_version": "0.1.0", "created": "2026-01-01T00:00:00+00:00",
-            "elapsed_s": 1.0, "agent_model": agent_model, "planar": planar,
-            "dt": 0.01, "every": 50,
-        })
-        f["time"] = time
-        f["agents/position"] = pos
-        f["agents/velocity"] = vel
-        f["agents/alive"] = alive
-        f["nodes/position"] = node_pos
-        f["nodes/active"] = node_active
-        if waypoints is not None:
-            f["nodes/waypoints"] = waypoints
-            f["nodes/waypoint_reached_time"] = reached
-        if failure is not None:
-            f["events/failure_agent"] = np.array([failure[0]])
-            f["events/failure_time"] = np.array([failure[1]])
-        g = f.create_group("metrics")
-        g.attrs.update({"de": 3.0, "collision_radius": 0.5,
-                        "min_separation": float(np.nan_to_num(min_d[k_min])),
-                        "min_separation_time": float(time[k_min])})
-        g["min_distance"] = min_d
-        g["centroid_distance"] = centroid
+    from quadswarm_cli.results import SwarmResult
+
+    SwarmResult(
+        config_yaml=yaml.safe_dump({"kind": "swarm", "agents": n}), quadswarm_version="0.1.0",
+        created="2026-01-01T00:00:00+00:00", elapsed_s=1.0, agent_model=agent_model,
+        planar=planar, dt=0.01, every=50, time=time, position=pos, velocity=vel,
+        alive=alive, diverged=np.zeros(n, dtype=bool), node_position=node_pos,
+        node_active=node_active, waypoints=waypoints, waypoint_reached_time=reached,
+        failure_agent=np.array([failure[0]] if failure else [], dtype=np.int64),
+        failure_time=np.array([failure[1]] if failure else [], dtype=float),
+        metrics={"de": 3.0, "collision_radius": 0.5,
+                 "min_separation": float(np.nan_to_num(min_d[k_min])),
+                 "min_separation_time": float(time[k_min])},
+        min_distance=min_d, centroid_distance=centroid,
+        final_node_distance=np.zeros(node_pos.shape[1]),
+    ).save(path)
     return path
 
 
@@ -225,7 +215,7 @@ def _valid(path: Path, fmt: str) -> None:
 
 def test_cost_history_draws_every_particle_and_the_global_best(files):
     with h5py.File(files["tune"]) as f:
-        costs, gbest = f["pso/costs"][...], f["pso/gbest_cost"][...]
+        costs, gbest = f["history/costs"][...], f["history/best_cost"][...]
     fig = figures.cost_history(costs, gbest, "t")
     (ax,) = fig.axes
     assert ax.get_yscale() == "log"
@@ -240,7 +230,7 @@ def test_cost_history_draws_every_particle_and_the_global_best(files):
 
 def test_gain_history_has_eight_gains_inside_their_bounds(files):
     with h5py.File(files["tune"]) as f:
-        pos, gbest = f["pso/positions"][...], f["pso/gbest"][...]
+        pos, gbest = f["history/positions"][...], f["history/best"][...]
         cfg = yaml.safe_load(f.attrs["config"])
     (fig,) = [fig for name, fig in figures_of(files["tune"]) if name == "figA.2_gains"]
     assert len(fig.axes) == 8
@@ -278,7 +268,7 @@ def test_winner_responses_are_y_against_y_d_per_channel_and_test(files):
                 u, mean = u_fig.axes[2 * i + c].lines
                 np.testing.assert_array_equal(u.get_ydata(), u_data[:, i])
                 np.testing.assert_allclose(mean.get_ydata()[0], u_data[:window, i].mean())
-        weights = f["pso/weights"][...]
+        weights = f["history/weights"][...]
     (ax,) = figs["fig3.1_weights"].axes
     assert [ln.get_label()[0] for ln in ax.lines] == ["W", "P", "G"]
     for c, line in enumerate(ax.lines):
@@ -304,7 +294,7 @@ def test_de_file_has_no_weights_and_says_generation(files, tmp_path):
     figs = dict(figures_of(files["de"]))
     assert list(figs) == ["fig3.3_cost", "figA.2_gains", "figA.3_response", "inputs"]
     with h5py.File(files["de"]) as f:
-        costs = f["de/costs"][...]
+        costs = f["history/costs"][...]
     ax = figs["fig3.3_cost"].axes[0]
     assert len(ax.lines) == costs.shape[1] + 1
     assert "generation" in ax.get_xlabel() and "DE" in ax.get_title()
@@ -320,7 +310,7 @@ def test_partial_file_needs_partial_ok_and_is_labelled(files, tmp_path):
         assert "(partial)" in _titles(fig)
     with h5py.File(files["partial"]) as f:
         np.testing.assert_array_equal(figs["fig3.3_cost"].axes[0].lines[-1].get_ydata(),
-                                      f["pso/gbest_cost"][...])
+                                      f["history/best_cost"][...])
     paths = plot_file(files["partial"], tmp_path, partial_ok=True)
     assert paths[0].name == "cut_partial_fig3.3_cost.png"
     for p in paths:
@@ -546,7 +536,7 @@ def _frames(path: Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_importing_the_cli_does_not_import_matplotlib():
-    code = ("import sys, quadswarm_cli.cli, quadswarm_cli.runners.plot, "
+    code = ("import sys, quadswarm_cli.cli, quadswarm_cli.report.plots, "
             "quadswarm_cli.report.figures; print('matplotlib' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)

@@ -10,9 +10,9 @@ import pytest
 import yaml
 
 from quadswarm_cli.config.loader import load, normalized_yaml
-from quadswarm_cli.runners.swarm import quad_gains, run_swarm
+from quadswarm_cli.runners.swarm import quad_gains
 
-from .conftest import invoke
+from .conftest import invoke, run_swarm
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 SCENARIOS = ["formation", "tracking", "failure", "lawnmower", "large_swarm", "large_swarm_de",
@@ -35,7 +35,7 @@ def test_shipped_scenario_meets_its_expectations(name, tmp_path):
 def test_failure_sends_the_agent_out_and_the_others_retake_the_node(tmp_path):
     cfg = load(CONFIGS / "failure.yaml")
     out = run_swarm(cfg, normalized_yaml(cfg), tmp_path / "f.h5")
-    r = out.result
+    r = out
     i = cfg.events.failures[0].agent
     t_fail = cfg.events.failures[0].time
     before, after = r.time < t_fail, r.time > t_fail + 1e-9
@@ -44,7 +44,7 @@ def test_failure_sends_the_agent_out_and_the_others_retake_the_node(tmp_path):
     z = r.position[after, i, 2]
     assert z[-1] < z[0] - 10.0  # sent out in -z
     # before the failure agent i held a node; at the end a survivor holds it
-    nodes = r.nodes[0]
+    nodes = r.node_position[0]
     k = int(np.argmin(np.linalg.norm(nodes - r.position[before][-1, i], axis=1)))
     survivors = [j for j in range(4) if j != i]
     d = np.linalg.norm(r.position[-1, survivors] - nodes[k], axis=1)
@@ -62,7 +62,7 @@ def test_file_layout_and_same_config_same_file(tmp_path):
         assert T == 5.0 / 0.01 / 5 + 1
         assert a["agents/position"].shape == (T, 5, 3)
         assert a["agents/velocity"].shape == (T, 5, 3)
-        assert a["agents/alive"].shape == (T, 5) and a["agents/alive"].dtype == bool
+        assert a["agents/alive"].shape == (T, 5) and a["agents/alive"].dtype == np.int8
         assert a["nodes/position"].shape == (T, 5, 3)
         assert a["metrics/min_distance"].shape == (T,)
         for k in ("min_separation", "collisions", "nodes_occupied", "settle_time", "de"):
@@ -78,9 +78,9 @@ def test_moving_nodes_follow_their_expressions(tmp_path):
     cfg = load(CONFIGS / "tracking.yaml", ["simulation.t_f=2", "simulation.dt=0.01",
                                           "output.every=1"])
     out = run_swarm(cfg, normalized_yaml(cfg), tmp_path / "t.h5")
-    t = out.result.time
-    np.testing.assert_allclose(out.result.nodes[:, 0, 0], np.sin(0.5 * t) + 3)
-    np.testing.assert_allclose(out.result.nodes[:, 1, 1], 0.25 * t)
+    t = out.time
+    np.testing.assert_allclose(out.node_position[:, 0, 0], np.sin(0.5 * t) + 3)
+    np.testing.assert_allclose(out.node_position[:, 1, 1], 0.25 * t)
 
 
 def test_quad_gains_come_from_a_tune_file(runner, tmp_path):
@@ -148,7 +148,7 @@ def test_node_events_add_and_remove_nodes(tmp_path):
         "simulation.t_f=4", "output.every=10",
         "nodes.events=[{time: 1.0, remove: 0}, {time: 2.0, add: [0, 5, 0]}]"])
     out = run_swarm(cfg, normalized_yaml(cfg), tmp_path / "e.h5")
-    t, active, nodes = out.result.time, out.result.node_active, out.result.nodes
+    t, active, nodes = out.time, out.node_active, out.node_position
     assert active.shape[1] == 6
     np.testing.assert_array_equal(active[:, 0], t < 1.0)
     np.testing.assert_array_equal(active[:, 5], t >= 2.0)

@@ -16,14 +16,13 @@ import pytest
 from quadswarm_cli.config.loader import apply_overrides, normalized_yaml, validate
 from quadswarm_cli.errors import ConfigError
 from quadswarm_cli.runners.sweep import run_sweep
-from quadswarm_cli.runners.tune import run_tune
 from quadswarm_cli.sweep import files
 from quadswarm_cli.sweep.aggregate import aggregate_sweep
 from quadswarm_cli.sweep.engine import open_engine
 from quadswarm_cli.sweep.registry import RUNNERS
 from quadswarm_cli.sweep.spec import config_hash, load_sweep, plan_sweep
 
-from .conftest import invoke
+from .conftest import invoke, run_tune
 from .h5compare import assert_same as _assert_same
 from .h5compare import contents
 
@@ -341,7 +340,7 @@ def test_cli_runs_on_an_existing_scheduler_from_the_environment(runner, tmp_path
 
 
 def test_swarm_sweep_equals_direct_runs_and_summarises_metrics(runner, tmp_path):
-    from quadswarm_cli.runners.swarm import run_swarm
+    from .conftest import run_swarm
 
     inline = Path(__file__).resolve().parents[1] / "configs" / "inline.yaml"
     spec = _sweep(tmp_path, f"name: sw\nbase: {inline}\nset: {{simulation.t_f: 2.0}}\n"

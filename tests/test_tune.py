@@ -16,9 +16,9 @@ import pytest
 import yaml
 
 from quadswarm_cli.config.loader import load, normalized_yaml
-from quadswarm_cli.runners.tune import de_budget, run_tune
+from quadswarm_cli.runners.tune import de_budget
 
-from .conftest import invoke
+from .conftest import invoke, run_tune
 from .h5compare import assert_same as _assert_same
 from .h5compare import contents as _contents
 
@@ -43,21 +43,22 @@ def test_same_seed_same_file_and_layout(runner, tmp_path):
         assert r.exit_code == 0, r.output
     a, b = _contents(tmp_path / "a.h5"), _contents(tmp_path / "b.h5")
     _assert_same(a, b)
-    assert a["pso/positions"].shape == (7, 5, 8)
-    assert a["pso/costs"].shape == (7, 5)
-    assert a["pso/gbest"].shape == (7, 8) and a["pso/gbest_cost"].shape == (7,)
-    np.testing.assert_allclose(a["pso/weights"][0], [1.0, 1 - np.exp(-4), np.exp(-4)])
+    assert a["history/positions"].shape == (7, 5, 8)
+    assert a["history/costs"].shape == (7, 5)
+    assert a["history/best"].shape == (7, 8) and a["history/best_cost"].shape == (7,)
+    np.testing.assert_allclose(a["history/weights"][0], [1.0, 1 - np.exp(-4), np.exp(-4)])
     assert a["@kind"] == "tune" and a["@seed"] == 3
     assert a["@evaluations"] == 2 * 5 + 5 * 6
     assert a["@simulations"] == 2 * a["@evaluations"]  # coupled: two flights per gain set
     # the winner is the best of the history and its stored cost is that J
-    assert a["best/cost@total"] == pytest.approx(a["pso/gbest_cost"][-1], rel=1e-12)
-    np.testing.assert_array_equal(a["best/gains"], a["pso/gbest"][-1])
-    assert list(a["best/gains@names"])[0] == "k_z"
+    assert a["best/cost@total"] == pytest.approx(a["history/best_cost"][-1], rel=1e-12)
+    np.testing.assert_array_equal(a["best/gains"], a["history/best"][-1])
+    assert [g.decode() for g in a["gain"]][:2] == ["k_z", "k_phi"]
+    assert a["best/gains@dims"] == [["/gain"]]
     other = invoke(runner, "tune", cfg, "--out", tmp_path / "c.h5", "-q", "--set", "seed=4")
     assert other.exit_code == 0
     c = _contents(tmp_path / "c.h5")
-    assert not np.array_equal(a["pso/positions"], c["pso/positions"])
+    assert not np.array_equal(a["history/positions"], c["history/positions"])
 
 
 def test_resume_after_an_interrupt_equals_the_uninterrupted_run(tmp_path):
@@ -77,9 +78,9 @@ def test_resume_after_an_interrupt_equals_the_uninterrupted_run(tmp_path):
     partial = tmp_path / "cut.h5.partial"
     assert partial.exists() and not cut.exists()
     with h5py.File(partial) as f:
-        assert f.attrs["partial"] and f["pso/positions"].shape[0] == 4
+        assert f.attrs["partial"] and f["history/positions"].shape[0] == 4
     out = run_tune(cfg, text, cut, resume=True)
-    assert out.resumed and not partial.exists()
+    assert out.sessions == 2 and not partial.exists()
     _assert_same(_contents(full), _contents(cut))
 
 
@@ -98,7 +99,7 @@ def test_resume_after_kill_9_equals_the_uninterrupted_run(tmp_path):
         if partial.exists():
             try:
                 with h5py.File(partial) as f:
-                    if f["pso/positions"].shape[0] >= 5:
+                    if f["history/positions"].shape[0] >= 5:
                         break
             except OSError:
                 pass  # caught between writes: the rename is atomic, try again
@@ -157,7 +158,8 @@ def test_pso_beats_every_thesis_gain_set_under_the_same_cost(tmp_path):
         thesis_costs = f["thesis/cost"][...]
         assert f["thesis"].attrs["table"] == "3.1"
     assert thesis_costs.shape == (3,)
-    assert res.best.total[0] < thesis_costs.min(), (res.best.total, thesis_costs)
+    assert res.best_cost.total < thesis_costs.min(), (res.best_cost.total, thesis_costs)
+    assert res.thesis.cost.tolist() == thesis_costs.tolist()
 
 
 def test_de_baseline_uses_the_same_budget_and_layout(runner, tmp_path):
@@ -168,13 +170,13 @@ def test_de_baseline_uses_the_same_budget_and_layout(runner, tmp_path):
     pop, gens = de_budget(5, 6)
     with h5py.File(out) as f:
         assert f.attrs["optimizer"] == "de"
-        assert f["de/positions"].shape == (gens + 1, pop, 8)
+        assert f["history/positions"].shape == (gens + 1, pop, 8)
         assert f.attrs["evaluations"] == pop * (gens + 1)
         assert abs(f.attrs["evaluations"] - (2 * 5 + 5 * 6)) <= pop
-        best = f["de/gbest_cost"][...]
+        best = f["history/best_cost"][...]
         assert np.all(np.diff(best) <= 0)
         assert f["best/cost"].attrs["total"] == pytest.approx(best[-1], rel=1e-12)
-        assert np.all(f["de/costs"][...] >= best[-1])
+        assert np.all(f["history/costs"][...] >= best[-1])
     again = tmp_path / "de2.h5"
     invoke(runner, "tune", cfg, "--out", again, "-q")
     _assert_same(_contents(out), _contents(again))
@@ -207,7 +209,7 @@ def test_show_summarises_and_refuses_foreign_files(runner, tmp_path):
     out = tmp_path / "p.h5"
     invoke(runner, "tune", _cfg(tmp_path), "--out", out, "-q")
     r = invoke(runner, "show", out)
-    assert r.exit_code == 0 and "/pso/positions" in r.stdout and "k_z" in r.stdout
+    assert r.exit_code == 0 and "/history/positions" in r.stdout and "k_z" in r.stdout
     foreign = tmp_path / "x.h5"
     with h5py.File(foreign, "w") as f:
         f["a"] = 1

@@ -7,6 +7,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from quadswarm_cli.flight.params import GAIN_NAMES, TABLE_2_1
+from quadswarm_cli.tuning.defaults import ALPHA, ALPHA_MSE, GAIN_LOWER, GAIN_UPPER
 
 
 class Strict(BaseModel):
@@ -75,14 +76,13 @@ def _weights(z: float, phi: float, theta: float, psi: float) -> ChannelWeights:
 
 
 class AlphaConfig(Strict):
-    """Weights of (3.3). Defaults: 1 / (mean term of the three Table 3.1 gain sets,
-    coupled, sgn, dt = 1 ms), 2 significant figures, so each weighted term is ~1."""
+    """Weights of (3.3); defaults :data:`quadswarm_cli.tuning.defaults.ALPHA`."""
 
-    tau: ChannelWeights = _weights(3.1, 2.0, 1.8, 1.9)
-    E: ChannelWeights = _weights(92.0, 1200.0, 350.0, 750.0)
-    T: ChannelWeights = _weights(7.6, 36.0, 33.0, 26.0)
-    W: ChannelWeights = _weights(0.00024, 0.066, 0.088, 0.24)
-    V: ChannelWeights = _weights(0.0004, 0.066, 0.087, 0.24)
+    tau: ChannelWeights = _weights(*ALPHA["tau"])
+    E: ChannelWeights = _weights(*ALPHA["E"])
+    T: ChannelWeights = _weights(*ALPHA["T"])
+    W: ChannelWeights = _weights(*ALPHA["W"])
+    V: ChannelWeights = _weights(*ALPHA["V"])
 
 
 class CostConfig(Strict):
@@ -90,7 +90,7 @@ class CostConfig(Strict):
 
     kind: Literal["full", "mse"] = "full"
     alpha: AlphaConfig = AlphaConfig()
-    alpha_mse: ChannelWeights = ChannelWeights()
+    alpha_mse: ChannelWeights = _weights(*ALPHA_MSE)
     steady_rate: float = Field(0.05, gt=0, description="|y'| below this is steady, 1/s")
     steady_hold: float = Field(0.5, ge=0, description="steady for at least this long, s")
     tau_penalty: float = Field(20.0, gt=0, description="tau when not settled, s")
@@ -114,14 +114,8 @@ class Gains(Strict):
 
 
 #: Tables 2.2 and 2.3: the PSO search box.
-TABLE_2_2_LOWER = Gains(
-    k_z=0.0542, k_phi=0.0542, k_theta=0.0542, k_psi=0.0542,
-    c_z=0.05, c_phi=0.05, c_theta=0.05, c_psi=0.05,
-)
-TABLE_2_2_UPPER = Gains(
-    k_z=200.0, k_phi=30.0, k_theta=30.0, k_psi=30.0,
-    c_z=10.0, c_phi=10.0, c_theta=10.0, c_psi=10.0,
-)
+TABLE_2_2_LOWER = Gains(**dict(zip(GAIN_NAMES, GAIN_LOWER, strict=True)))
+TABLE_2_2_UPPER = Gains(**dict(zip(GAIN_NAMES, GAIN_UPPER, strict=True)))
 
 
 class Bounds(Strict):

@@ -80,7 +80,7 @@ def vehicle_of(cfg: VehicleConfig) -> Vehicle:
     return make_vehicle(omega_max=params.pop("omega_max"), **params)
 
 
-def setup_of(cfg: FlightExperiment) -> FlightSetup:
+def flight_setup_of(cfg: FlightExperiment) -> FlightSetup:
     """The flight setup (everything but the gains) of an experiment."""
     sim, sig = cfg.simulation, cfg.signals
     return FlightSetup(

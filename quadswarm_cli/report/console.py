@@ -10,26 +10,25 @@ from rich.table import Table
 
 from quadswarm_cli.flight.params import CHANNELS, GAIN_NAMES
 from quadswarm_cli.report.progress import stdout_console
-from quadswarm_cli.tuning.cost import Evaluation
+from quadswarm_cli.results import Cost
 
 
-def cost_table(ev: Evaluation, j: int = 0, title: str = "Cost breakdown") -> Table:
+def cost_table(cost: Cost, title: str = "Cost breakdown") -> Table:
     """Weighted cost terms per channel and term, with totals."""
     table = Table(title=title)
     table.add_column("term")
     for ch in CHANNELS:
         table.add_column(ch, justify="right")
     table.add_column("sum", justify="right")
-    for term, values in ev.weighted.items():
-        row = values[j]
+    for term, row in cost.weighted.items():
         table.add_row(term, *(f"{v:.4g}" for v in row), f"{row.sum():.4g}")
     table.add_section()
-    flag = "  (DIVERGED: penalty)" if ev.diverged[j] else ""
-    table.add_row("J", "", "", "", "", f"[bold]{ev.total[j]:.6g}[/bold]{flag}")
+    flag = "  (DIVERGED: penalty)" if cost.diverged else ""
+    table.add_row("J", "", "", "", "", f"[bold]{cost.total:.6g}[/bold]{flag}")
     return table
 
 
-def raw_terms_table(ev: Evaluation, j: int = 0) -> Table:
+def raw_terms_table(cost: Cost) -> Table:
     """Unweighted metrics (3.4) per channel."""
     units = {"tau": "s", "E": "m|rad", "T": "m s|rad s", "W": "N s|N m s",
              "V": "N s|N m s", "mse": "m^2|rad^2"}
@@ -38,9 +37,9 @@ def raw_terms_table(ev: Evaluation, j: int = 0) -> Table:
     for ch in CHANNELS:
         table.add_column(ch, justify="right")
     table.add_column("unit")
-    for term, values in ev.terms.items():
-        table.add_row(term, *(f"{v:.4g}" for v in values[j]), units.get(term, ""))
-    table.add_row("settled", *("yes" if s else "NO" for s in ev.settled[j]), "")
+    for term, values in cost.raw.items():
+        table.add_row(term, *(f"{v:.4g}" for v in values), units.get(term, ""))
+    table.add_row("settled", *("yes" if s else "NO" for s in cost.settled), "")
     return table
 
 

@@ -5,7 +5,7 @@ then particles or agents, then components) and returns a
 :class:`matplotlib.figure.Figure`. Figures are built without pyplot, so there is
 no global figure registry (nothing to close, nothing leaks) and a test can read
 back exactly what was drawn from ``fig.axes[i].lines``. Naming and saving files
-is the job of ``quadswarm_cli.runners.plot``.
+is the job of ``quadswarm_cli.report.plots``.
 
 matplotlib is imported inside the functions only: importing this module costs
 nothing, so the CLI can start without it.

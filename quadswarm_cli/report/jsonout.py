@@ -38,23 +38,6 @@ def emit(document: Mapping[str, Any]) -> None:
     sys.stdout.flush()
 
 
-def evaluation_doc(ev: Any, j: int = 0) -> dict[str, Any]:
-    """A cost evaluation of gain set ``j``: total, diverged, settled and every term per
-    channel, weighted and raw (:class:`~quadswarm_cli.tuning.cost.Evaluation`)."""
-    from quadswarm_cli.flight.params import CHANNELS
-
-    def per_channel(values: np.ndarray) -> dict[str, float]:
-        return {ch: float(values[j, c]) for c, ch in enumerate(CHANNELS)}
-
-    return {
-        "total": float(ev.total[j]),
-        "diverged": bool(ev.diverged[j]),
-        "settled": {ch: bool(ev.settled[j, c]) for c, ch in enumerate(CHANNELS)},
-        "weighted": {term: per_channel(v) for term, v in ev.weighted.items()},
-        "raw": {term: per_channel(v) for term, v in ev.terms.items()},
-    }
-
-
 def gains_doc(gains: Any) -> dict[str, float]:
     """``{k_z: ..., ...}`` in the gain order."""
     from quadswarm_cli.flight.params import GAIN_NAMES

@@ -1,0 +1,155 @@
+"""The results layer: result objects and the one HDF5 schema (the only user of h5py).
+
+* :func:`save` / ``Result.save``: a result object to its file, atomically;
+* :func:`open_result`: a file back to the same type of object, checked;
+* :func:`read_header`: a file's root attributes only (cheap: sweeps, tables);
+* :func:`stamp`: add root attributes to a finished file (a sweep's worker facts).
+
+One writer and one reader per kind: :mod:`.simulate_file`, :mod:`.tune_file`,
+:mod:`.swarm_file`; the shared parts in :mod:`.schema` (named dimensions,
+units), :mod:`.flight_parts` (costs, responses) and :mod:`.hdf5` (atomic
+writes, opening).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import IO, Any
+
+import h5py
+
+from quadswarm_cli import __version__
+from quadswarm_cli.errors import ResultFileError
+from quadswarm_cli.results import schema, simulate_file, swarm_file, tune_file
+from quadswarm_cli.results.hdf5 import FILE_KINDS, atomic_h5, now_iso, open_h5
+from quadswarm_cli.results.types import (
+    Check,
+    Cost,
+    History,
+    Response,
+    Result,
+    SimulateResult,
+    SwarmResult,
+    ThesisComparison,
+    TuneResult,
+)
+
+__all__ = [
+    "Check", "Cost", "History", "Response", "Result", "SimulateResult", "SwarmResult",
+    "ThesisComparison", "TuneResult", "open_result", "read_header", "save", "stamp",
+    "partial_path", "now_iso", "FILE_KINDS", "read_summary",
+]
+
+partial_path = tune_file.partial_path
+
+_MODULES = {"simulate": simulate_file, "tune": tune_file, "swarm": swarm_file}
+#: root attributes every file has, read into :class:`Result`'s own fields
+_COMMON = ("kind", "schema_version", "config", "quadswarm_version", "created", "elapsed_s")
+
+
+def _header(result: Result) -> dict[str, Any]:
+    extra = getattr(_MODULES[result.kind], "header", None)
+    return {"kind": result.kind, "schema_version": schema.SCHEMA_VERSION,
+            "config": result.config_yaml, "quadswarm_version": result.quadswarm_version,
+            "created": result.created, "elapsed_s": float(result.elapsed_s),
+            **(extra(result) if extra else {}), **result.attrs}
+
+
+def write_into(result: Result, target: str | Path | IO[bytes]) -> None:
+    """Write ``result`` into an HDF5 file or a binary file-like object (not atomic)."""
+    with h5py.File(target, "w") as f:
+        schema.write_attrs(f, _header(result))
+        _MODULES[result.kind].write(f, result)
+
+
+def save(result: Result, path: Path) -> Path:
+    """Write ``result``'s file at ``path`` atomically; return ``path``."""
+    with atomic_h5(path) as f:
+        schema.write_attrs(f, _header(result))
+        _MODULES[result.kind].write(f, result)
+    return Path(path)
+
+
+def _check(f: h5py.File, path: Path, kind: str) -> None:
+    version = f.attrs.get("schema_version")
+    if version is None or int(version) != schema.SCHEMA_VERSION:
+        raise ResultFileError(
+            f"{path}: schema version {version if version is not None else 'none'} (from "
+            f"quadswarm {f.attrs.get('quadswarm_version', '?')}); this quadswarm reads "
+            f"version {schema.SCHEMA_VERSION}: run it again to make a new file")
+    module = _MODULES[kind]
+    needed = list(module.REQUIRED)
+    if kind == "tune" and not f.attrs.get("partial", 0):
+        needed += list(tune_file.REQUIRED_FINISHED)
+    for name in needed:
+        if name not in f or not isinstance(f[name], h5py.Dataset):
+            raise ResultFileError(f"{path}: the {kind} file has no dataset /{name} "
+                                  "(damaged or truncated); run it again")
+
+
+def open_result(path: str | Path, kinds: tuple[str, ...] = FILE_KINDS,
+                partial_ok: bool = False) -> Result:
+    """Read a result file into its result object (:class:`SimulateResult`,
+    :class:`TuneResult` or :class:`SwarmResult`).
+
+    Raises :class:`~quadswarm_cli.errors.ResultFileError` for a missing,
+    unreadable, foreign, partial (unless ``partial_ok``), wrong-kind, older-schema
+    or damaged file, naming what is wrong.
+    """
+    p = Path(path)
+    with open_h5(p, kinds, partial_ok=partial_ok) as f:
+        kind = str(f.attrs["kind"])
+        _check(f, p, kind)
+        attrs = schema.read_attrs(f)
+        own = set(_COMMON) | set(getattr(_MODULES[kind], "HEADER_KEYS", ()))
+        base = {"config_yaml": str(attrs["config"]),
+                "quadswarm_version": str(attrs["quadswarm_version"]),
+                "created": str(attrs["created"]), "elapsed_s": float(attrs["elapsed_s"]),
+                "attrs": {k: v for k, v in attrs.items() if k not in own}}
+        try:
+            return _MODULES[kind].read(f, base)
+        except (KeyError, ValueError, TypeError) as exc:
+            raise ResultFileError(f"{p}: damaged {kind} file ({exc})") from None
+
+
+def read_header(path: str | Path, kinds: tuple[str, ...] = FILE_KINDS,
+                partial_ok: bool = False) -> dict[str, Any]:
+    """The root attributes of a result file (plain values), without reading its data."""
+    with open_h5(Path(path), kinds, partial_ok=partial_ok) as f:
+        return schema.read_attrs(f)
+
+
+#: the swarm metrics a sweep summary averages over seeds
+SWARM_SUMMARY = ("min_separation", "collisions", "nodes_occupied", "settle_time",
+                 "final_nn_median", "final_centroid_distance")
+
+
+def read_summary(path: str | Path) -> dict[str, float]:
+    """The few numbers a sweep summary or a table needs from a finished file, read
+    without loading its arrays: tune, the best gains by name and ``best_cost``; swarm,
+    the scalar metrics of :data:`SWARM_SUMMARY`; simulate, ``cost``."""
+    p = Path(path)
+    with open_h5(p) as f:
+        kind = str(f.attrs["kind"])
+        _check(f, p, kind)
+        if kind == "tune":
+            from quadswarm_cli.flight.params import GAIN_NAMES
+
+            gains = f["best/gains"][...]
+            return {**{n: float(g) for n, g in zip(GAIN_NAMES, gains, strict=True)},
+                    "best_cost": float(f["best/cost"].attrs["total"])}
+        if kind == "swarm":
+            m = schema.read_attrs(f["metrics"])
+            return {k: float(m[k]) for k in SWARM_SUMMARY if k in m}
+        return {"cost": float(f["cost"].attrs["total"])}
+
+
+def stamp(path: str | Path, attrs: dict[str, Any]) -> None:
+    """Add root attributes to a result file in place."""
+    with h5py.File(path, "a") as f:
+        schema.write_attrs(f, attrs)
+
+
+def new_result_fields() -> dict[str, Any]:
+    """The provenance of a result made now by this quadswarm (``elapsed_s`` 0)."""
+    return {"quadswarm_version": __version__, "created": now_iso(), "elapsed_s": 0.0}

@@ -1,10 +1,10 @@
-"""HDF5 result files: the schema's shared parts, atomic writes, and reading back.
+"""HDF5 files at the lowest level: atomic writes, the common root attributes, opening.
 
 This package is the only user of h5py. Every file has root attributes
-``kind``, ``config`` (normalised YAML), ``quadswarm_version``, ``created``
-(ISO 8601) and ``elapsed_s``; the rest depends on ``kind`` (see README).
-A file is written under a temporary name and renamed when complete, so a
-file at its final name is always complete.
+``kind``, ``schema_version``, ``config`` (normalised YAML),
+``quadswarm_version``, ``created`` (ISO 8601) and ``elapsed_s``; the rest
+depends on ``kind`` (see README). A file is written under a temporary name and
+renamed when complete, so a file at its final name is always complete.
 """
 
 from __future__ import annotations
@@ -14,15 +14,13 @@ import datetime as _dt
 import os
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
 
 import h5py
-import numpy as np
 
-from quadswarm_cli import __version__
 from quadswarm_cli.errors import ResultFileError
 
-KINDS = ("simulate", "tune", "swarm")
+#: the kinds of result file
+FILE_KINDS = ("simulate", "tune", "swarm")
 
 
 def now_iso() -> str:
@@ -45,31 +43,9 @@ def atomic_h5(path: str | Path) -> Iterator[h5py.File]:
             tmp.unlink()
 
 
-def write_header(f: h5py.File, kind: str, config_yaml: str, **attrs: Any) -> None:
-    """The root attributes every result file carries."""
-    f.attrs["kind"] = kind
-    f.attrs["config"] = config_yaml
-    f.attrs["quadswarm_version"] = __version__
-    f.attrs.setdefault("created", now_iso())
-    for k, v in attrs.items():
-        f.attrs[k] = v
-
-
-def write_response(group: h5py.Group, time: np.ndarray, y: np.ndarray, u: np.ndarray,
-                   y_d: np.ndarray) -> None:
-    """``time (T,)`` s, ``y (T, 4)`` [z, phi, theta, psi], ``u (T, 4)`` [U1..U4],
-    ``y_d (T, 4)`` the command of each channel."""
-    group.create_dataset("time", data=time)
-    group.create_dataset("y", data=y, compression="gzip", shuffle=True)
-    group.create_dataset("u", data=u, compression="gzip", shuffle=True)
-    group.create_dataset("y_d", data=y_d, compression="gzip", shuffle=True)
-    group["y"].attrs["columns"] = "z [m], phi [rad], theta [rad], psi [rad]"
-    group["y_d"].attrs["columns"] = "z [m], phi [rad], theta [rad], psi [rad]"
-    group["u"].attrs["columns"] = "U1 [N], U2 [N m], U3 [N m], U4 [N m]"
-
-
-def open_result(path: str | Path, kinds: tuple[str, ...] = KINDS, partial_ok: bool = False):
-    """Open a quadswarm result file for reading, checking it is one of ``kinds``.
+def open_h5(path: str | Path, kinds: tuple[str, ...] = FILE_KINDS, partial_ok: bool = False):
+    """Open a quadswarm result file for reading (``h5py.File``), checking it is one of
+    ``kinds``.
 
     Raises :class:`ResultFileError` (exit 2) for a missing, unreadable,
     foreign, partial or wrong-kind file.

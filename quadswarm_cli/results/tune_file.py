@@ -1,52 +1,44 @@
-"""Tune result files and their checkpoints (``<out>.partial``).
+"""``kind = "tune"`` files and their checkpoints (``<out>.partial``).
 
-Layout (README, *HDF5 result files*): root attributes ``kind = "tune"``,
-``config``, ``seed``, ``quadswarm_version``, ``started``, ``finished``,
-``elapsed_s``, ``evaluations``, ``simulations``, ``optimizer``, ``partial``;
-``/<optimizer>/positions (K, N, 8)``, ``costs (K, N)``, ``gbest (K, 8)``,
-``gbest_cost (K,)``, and for PSO ``weights (K, 3)`` = [W, P, G];
-``/best/gains (8,)`` (attribute ``names``), ``/best/cost`` attributes,
-``/best/response/{step,sine}/{time,y,u,y_d}``. A partial file has the history so
-far plus ``/checkpoint`` (optimizer state and the RNG state) and no ``/best``.
+Layout: root attributes (besides the common ones) ``seed``, ``optimizer``,
+``started``, ``finished``, ``evaluations``, ``simulations``, ``sessions``,
+``partial`` (0/1); root coordinates ``gain``, ``channel``, ``input``;
 
-Every write goes through :func:`atomic_h5`, so a kill at any moment leaves the
-previous complete checkpoint in place.
+* ``/history`` (attribute ``optimizer``): coordinates ``step (K)`` (row 0 =
+  the initial population), ``particle (N)``, ``weight`` = W, P, G;
+  ``positions (step, particle, gain)``, ``costs (step, particle)``,
+  ``best (step, gain)``, ``best_cost (step)`` and, for PSO, ``weights (step, weight)``;
+* ``/best`` (finished runs): ``gains (gain)``, ``cost``, ``response/{step,sine}``;
+* ``/thesis`` (when the setup matches a thesis table; attribute ``table``):
+  coordinate ``thesis_run``; ``gains (thesis_run, gain)``, ``cost``,
+  ``particles``, ``steps``, ``hours (thesis_run)``;
+* ``/checkpoint`` (partial files only): the optimizer's state arrays (axes
+  named ``n<length>``) and the attribute ``rng_state`` (JSON).
+
+A partial file has the history so far plus ``/checkpoint`` and no ``/best``.
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
+import h5py
 import numpy as np
 
-from quadswarm_cli.flight.params import GAIN_NAMES
-from quadswarm_cli.results.hdf5 import atomic_h5, open_result, write_header
+from quadswarm_cli.results import schema
+from quadswarm_cli.results.flight_parts import (
+    GAIN_UNITS,
+    read_cost,
+    read_responses,
+    root_labels,
+    write_cost,
+    write_responses,
+)
+from quadswarm_cli.results.types import History, ThesisComparison, TuneResult
 
-HISTORY = ("positions", "costs", "gbest", "gbest_cost", "weights")
-
-
-@dataclass
-class TuneRecord:
-    """Everything a tune file holds, as plain arrays (``K`` = steps recorded)."""
-
-    config_yaml: str
-    seed: int
-    optimizer: str
-    history: dict[str, np.ndarray]
-    started: str
-    elapsed_s: float
-    evaluations: int
-    simulations: int
-    sessions: int = 1
-    checkpoint: dict[str, np.ndarray] = field(default_factory=dict)
-    rng_state: dict[str, Any] | None = None
-    finished: str | None = None
-    best_gains: np.ndarray | None = None
-    best_cost: dict[str, Any] = field(default_factory=dict)
-    write_best: Any = None  # callable(group) writing /best/response
+REQUIRED = ("history/positions", "history/costs", "history/best", "history/best_cost")
+REQUIRED_FINISHED = ("best/gains", "best/cost/weighted")
 
 
 def partial_path(out: Path) -> Path:
@@ -54,54 +46,84 @@ def partial_path(out: Path) -> Path:
     return out.with_name(out.name + ".partial")
 
 
-def write(path: Path, rec: TuneRecord, partial: bool) -> None:
-    """Write a complete tune file (or checkpoint) atomically."""
-    with atomic_h5(path) as f:
-        write_header(
-            f, "tune", rec.config_yaml, seed=rec.seed, optimizer=rec.optimizer,
-            started=rec.started, elapsed_s=rec.elapsed_s, evaluations=rec.evaluations,
-            simulations=rec.simulations, sessions=rec.sessions, partial=partial,
-        )
-        if rec.finished:
-            f.attrs["finished"] = rec.finished
-        g = f.create_group(rec.optimizer)
-        for name, data in rec.history.items():
-            g.create_dataset(name, data=data)
-        g["positions"].attrs["columns"] = ", ".join(GAIN_NAMES)
-        g["gbest"].attrs["columns"] = ", ".join(GAIN_NAMES)
-        if "weights" in g:
-            g["weights"].attrs["columns"] = "W, P, G"
-        if partial:
-            c = f.create_group("checkpoint")
-            for name, data in rec.checkpoint.items():
-                c.create_dataset(name, data=data)
-            c.attrs["rng_state"] = json.dumps(rec.rng_state)
-        if rec.best_gains is not None:
-            b = f.create_group("best")
-            b.create_dataset("gains", data=rec.best_gains)
-            b["gains"].attrs["names"] = list(GAIN_NAMES)
-            if rec.write_best is not None:
-                rec.write_best(b)
+HEADER_KEYS = ("seed", "optimizer", "started", "finished", "evaluations", "simulations",
+               "sessions", "partial")
 
 
-def read_checkpoint(path: Path) -> TuneRecord:
-    """Read a ``.partial`` checkpoint back (for ``--resume``)."""
-    with open_result(path, ("tune",), partial_ok=True) as f:
-        if "checkpoint" not in f:
-            from quadswarm_cli.errors import ResultFileError
+def header(r: TuneResult) -> dict:
+    return {"seed": r.seed, "optimizer": r.optimizer, "started": r.started,
+            "finished": r.finished, "evaluations": r.evaluations,
+            "simulations": r.simulations, "sessions": r.sessions, "partial": r.partial}
 
-            raise ResultFileError(f"{path}: no checkpoint in this file; cannot resume")
-        opt = str(f.attrs["optimizer"])
-        return TuneRecord(
-            config_yaml=str(f.attrs["config"]),
-            seed=int(f.attrs["seed"]),
-            optimizer=opt,
-            history={k: f[opt][k][...] for k in f[opt]},
-            started=str(f.attrs["started"]),
-            elapsed_s=float(f.attrs["elapsed_s"]),
-            evaluations=int(f.attrs["evaluations"]),
-            simulations=int(f.attrs["simulations"]),
-            sessions=int(f.attrs["sessions"]),
-            checkpoint={k: f["checkpoint"][k][...] for k in f["checkpoint"]},
-            rng_state=json.loads(f["checkpoint"].attrs["rng_state"]),
-        )
+
+def write(f: h5py.File, r: TuneResult) -> None:
+    root_labels(f)
+    h = r.history
+    g = f.create_group("history")
+    g.attrs["optimizer"] = r.optimizer
+    schema.index(g, "step", h.generations, "generation (0: the initial population)")
+    schema.index(g, "particle", h.costs.shape[1], "member of the population")
+    schema.variable(g, "positions", h.positions, ("step", "particle", "gain"), GAIN_UNITS,
+                    "every member's gains")
+    schema.variable(g, "costs", h.costs, ("step", "particle"), "1", "cost J of every member")
+    schema.variable(g, "best", h.best, ("step", "gain"), GAIN_UNITS, "best gains so far")
+    schema.variable(g, "best_cost", h.best_cost, ("step",), "1", "best cost J so far")
+    if h.weights is not None:
+        schema.labels(g, "weight", ("W", "P", "G"), "PSO weight (3.2)")
+        schema.variable(g, "weights", h.weights, ("step", "weight"), "1", "PSO weights (3.2)")
+    if r.best_gains is not None:
+        b = f.create_group("best")
+        schema.variable(b, "gains", r.best_gains, ("gain",), GAIN_UNITS, "best gains")
+        if r.best_cost is not None:
+            write_cost(b, r.best_cost)
+        write_responses(b, r.best_response)
+    if r.thesis is not None:
+        _write_thesis(f, r.thesis)
+    if r.partial:
+        c = f.create_group("checkpoint")
+        for size in sorted({n for a in r.checkpoint.values() for n in np.shape(a)}):
+            schema.index(c, f"n{size}", size, f"axis of length {size}")
+        for name, data in r.checkpoint.items():
+            arr = np.asarray(data)
+            schema.variable(c, name, arr, tuple(f"n{n}" for n in arr.shape), "1")
+        c.attrs["rng_state"] = json.dumps(r.rng_state)
+
+
+def _write_thesis(f: h5py.File, t: ThesisComparison) -> None:
+    g = f.create_group("thesis")
+    g.attrs["table"] = t.table
+    schema.index(g, "thesis_run", len(t.cost), "run of the thesis table")
+    schema.variable(g, "gains", t.gains, ("thesis_run", "gain"), GAIN_UNITS, "thesis gains")
+    schema.variable(g, "cost", t.cost, ("thesis_run",), "1",
+                    "J of the thesis gains under this run's config")
+    schema.variable(g, "particles", t.particles, ("thesis_run",), "1", "thesis N")
+    schema.variable(g, "steps", t.steps, ("thesis_run",), "1", "thesis kf")
+    schema.variable(g, "hours", t.hours, ("thesis_run",), "h", "thesis wall time")
+
+
+def read(f: h5py.File, base: dict) -> TuneResult:
+    a = f.attrs
+    g = f["history"]
+    history = History(g["positions"][...], g["costs"][...], g["best"][...],
+                      g["best_cost"][...], g["weights"][...] if "weights" in g else None)
+    best = f["best"] if "best" in f else None
+    thesis = None
+    if "thesis" in f:
+        t = f["thesis"]
+        thesis = ThesisComparison(str(t.attrs["table"]), t["gains"][...], t["cost"][...],
+                                  t["particles"][...], t["steps"][...], t["hours"][...])
+    checkpoint, rng_state = {}, None
+    if "checkpoint" in f:
+        c = f["checkpoint"]
+        checkpoint = {k: c[k][...] for k in c if not c[k].is_scale}
+        rng_state = json.loads(c.attrs["rng_state"])
+    return TuneResult(
+        **base, seed=int(a["seed"]), optimizer=str(a["optimizer"]), history=history,
+        best_gains=best["gains"][...] if best is not None else None,
+        best_cost=read_cost(best["cost"]) if best is not None and "cost" in best else None,
+        best_response=read_responses(best["response"]) if best is not None
+        and "response" in best else {},
+        thesis=thesis, evaluations=int(a["evaluations"]), simulations=int(a["simulations"]),
+        sessions=int(a["sessions"]), started=str(a["started"]),
+        finished=str(a["finished"]) if "finished" in a else None,
+        partial=bool(a["partial"]), checkpoint=checkpoint, rng_state=rng_state)

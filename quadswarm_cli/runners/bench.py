@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
-import platform
 import statistics
 import time
 from collections.abc import Callable
@@ -12,13 +10,14 @@ from pathlib import Path
 
 import numpy as np
 
-from quadswarm_cli import __version__
 from quadswarm_cli.flight.params import make_vehicle
 from quadswarm_cli.flight.signals import SignalSpec, reference_table
 from quadswarm_cli.flight.simulate import fly
+from quadswarm_cli.runtime import machine_facts
+from quadswarm_cli.tuning.thesis import FINAL_GAINS
 
 #: Table 3.1, N = 30, kf = 100, coupled: the gains every benchmark flies.
-THESIS_GAINS = np.array([139.8, 16.09, 18.91, 15.15, 2.84, 2.35, 2.42, 2.20])
+THESIS_GAINS = np.array(FINAL_GAINS)
 
 
 def _median_time(fn: Callable[[], object], repeats: int) -> tuple[float, list[float]]:
@@ -32,17 +31,7 @@ def _median_time(fn: Callable[[], object], repeats: int) -> tuple[float, list[fl
 
 def machine() -> dict:
     """Facts about where a benchmark ran."""
-    import numba
-
-    return {
-        "host": platform.node(),
-        "cpus": os.cpu_count(),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "numba": numba.__version__,
-        "numba_threads": numba.get_num_threads(),
-        "quadswarm_version": __version__,
-    }
+    return machine_facts()
 
 
 def bench_flight(batch: int = 240, dt: float = 1e-3, t_f: float = 2.0, repeats: int = 15,
@@ -115,7 +104,7 @@ def bench_swarm(n_dense: int = 1000, n_sparse: int = 10_000, sparse_t_f: float =
     """Swarm simulation wall times against the issue's targets (simulation only)."""
     from quadswarm_cli.config.loader import load, validate
     from quadswarm_cli.config.shipped import shipped
-    from quadswarm_cli.runners.swarm import setup_of
+    from quadswarm_cli.runners.swarm import swarm_setup_of as setup_of
     from quadswarm_cli.swarm.simulate import simulate_swarm
 
     def timed(cfg) -> float:

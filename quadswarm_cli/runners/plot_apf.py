@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from quadswarm_cli.config.swarm import SwarmConfig, apf_gains
-from quadswarm_cli.runners.plot import DPI, check_format
+from quadswarm_cli.report.plots import DPI, check_format
 
 
 def apf_profile(cfg: SwarmConfig, d: np.ndarray) -> dict[str, np.ndarray]:

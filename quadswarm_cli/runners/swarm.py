@@ -1,47 +1,27 @@
-"""``quadswarm swarm``: one APF-SMC swarm run from a config, its metrics, expectations, HDF5."""
+"""``kind: swarm``: one APF-SMC swarm run from a config, its metrics and expectations,
+in memory (a :class:`~quadswarm_cli.results.SwarmResult`)."""
 
 from __future__ import annotations
 
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from quadswarm_cli.config.experiments import vehicle_of
+from quadswarm_cli.config.loader import normalized_yaml
 from quadswarm_cli.config.swarm import SwarmConfig, apf_gains, initial_positions
 from quadswarm_cli.errors import ResultFileError
-from quadswarm_cli.results.hdf5 import atomic_h5, open_result, write_header
+from quadswarm_cli.results import Check, SwarmResult, TuneResult, new_result_fields, open_result
 from quadswarm_cli.swarm.expressions import compile_expression
 from quadswarm_cli.swarm.metrics import SwarmMetrics, swarm_metrics
-from quadswarm_cli.swarm.simulate import NodePlan, SwarmResult, SwarmSetup, simulate_swarm
+from quadswarm_cli.swarm.simulate import NodePlan, SwarmSetup, simulate_swarm
+from quadswarm_cli.swarm.simulate import SwarmResult as SwarmTrajectory
+from quadswarm_cli.tuning.thesis import FINAL_GAINS
 
-#: Table 3.1, N = 30, kf = 100: quadcopter agents' SMC gains unless configured.
-DEFAULT_QUAD_GAINS = (139.8, 16.09, 18.91, 15.15, 2.84, 2.35, 2.42, 2.20)
-
-
-@dataclass(frozen=True)
-class Check:
-    name: str
-    expected: str
-    measured: str
-    ok: bool
-
-
-@dataclass(frozen=True)
-class SwarmOutcome:
-    path: Path
-    result: SwarmResult
-    metrics: SwarmMetrics
-    summary: dict[str, float | int]
-    checks: list[Check]
-    elapsed_s: float
-
-    @property
-    def ok(self) -> bool:
-        return all(c.ok for c in self.checks)
+#: on_progress(k, n_steps)
+ProgressCallback = Callable[[int, int], None]
 
 
 def node_plan(cfg: SwarmConfig, n_steps: int) -> NodePlan:
@@ -67,19 +47,19 @@ def node_plan(cfg: SwarmConfig, n_steps: int) -> NodePlan:
 
 
 def quad_gains(cfg: SwarmConfig) -> np.ndarray:
-    """(8,) SMC gains: config, a tune result's /best/gains, or Table 3.1 N = 30."""
+    """(8,) SMC gains: config, a tune result's best gains, or Table 3.1 N = 30."""
     q = cfg.quad
     if q.gains is not None:
         return np.array(q.gains.as_tuple())
     if q.gains_from is not None:
-        with open_result(q.gains_from, ("tune",)) as f:
-            if "best/gains" not in f:
-                raise ResultFileError(f"{q.gains_from}: no /best/gains (unfinished run?)")
-            return f["best/gains"][...]
-    return np.array(DEFAULT_QUAD_GAINS)
+        tuned = open_result(q.gains_from, ("tune",))
+        if not isinstance(tuned, TuneResult) or tuned.best_gains is None:
+            raise ResultFileError(f"{q.gains_from}: no best gains (unfinished run?)")
+        return tuned.best_gains
+    return np.array(FINAL_GAINS)
 
 
-def setup_of(cfg: SwarmConfig) -> SwarmSetup:
+def swarm_setup_of(cfg: SwarmConfig) -> SwarmSetup:
     """Plain-number setup of a swarm config."""
     sim = cfg.simulation
     n_steps = int(round(sim.t_f / sim.dt))
@@ -107,7 +87,7 @@ def setup_of(cfg: SwarmConfig) -> SwarmSetup:
     )
 
 
-def summarize(cfg: SwarmConfig, res: SwarmResult, met: SwarmMetrics) -> dict:
+def summarize(cfg: SwarmConfig, res: SwarmTrajectory, met: SwarmMetrics) -> dict:
     """The scalar metrics stored as /metrics attributes and checked by ``expect``."""
     final_alive = res.alive[-1]
     speeds = np.linalg.norm(res.velocity[-1][final_alive], axis=1)
@@ -178,12 +158,11 @@ def check_expectations(cfg: SwarmConfig, summary: dict) -> list[Check]:
     return checks
 
 
-def run_swarm(cfg: SwarmConfig, config_yaml: str, out: Path,
-              on_progress: Callable[[int, int], None] | None = None) -> SwarmOutcome:
-    """Simulate, measure, check and write one swarm run."""
+def swarm(cfg: SwarmConfig, progress: ProgressCallback | None = None) -> SwarmResult:
+    """Simulate, measure and check one swarm run; nothing is written."""
     t0 = time.perf_counter()
-    setup = setup_of(cfg)
-    res = simulate_swarm(setup, on_progress)
+    setup = swarm_setup_of(cfg)
+    res = simulate_swarm(setup, progress)
     mc = cfg.metrics
     met = swarm_metrics(res.time, res.position, res.velocity, res.alive, res.nodes,
                         collision_radius=mc.collision_radius,
@@ -191,47 +170,20 @@ def run_swarm(cfg: SwarmConfig, config_yaml: str, out: Path,
                         node_mask=res.node_active)
     summary = summarize(cfg, res, met)
     checks = check_expectations(cfg, summary)
-    elapsed = time.perf_counter() - t0
-    with atomic_h5(out) as f:
-        write_header(f, "swarm", config_yaml, elapsed_s=elapsed, agent_model=setup.model,
-                     planar=setup.planar, dt=setup.dt, every=setup.every,
-                     n_agents=setup.x0.shape[0], n_nodes=setup.nodes.m,
-                     expectations_met=all(c.ok for c in checks),
-                     thesis_figure=cfg.output.figure or "")
-        f.create_dataset("time", data=res.time)
-        a = f.create_group("agents")
-        for name, data in (("position", res.position), ("velocity", res.velocity),
-                           ("alive", res.alive)):
-            a.create_dataset(name, data=data, compression="gzip", shuffle=True)
-        if res.attitude is not None:
-            a.create_dataset("attitude", data=res.attitude, compression="gzip", shuffle=True)
-        a.create_dataset("diverged", data=res.diverged)
-        nd = f.create_group("nodes")
-        nd.create_dataset("position", data=res.nodes, compression="gzip", shuffle=True)
-        nd.create_dataset("active", data=res.node_active, compression="gzip", shuffle=True)
-        if setup.nodes.waypoints is not None:
-            nd.create_dataset("waypoints", data=setup.nodes.waypoints)
-            nd.create_dataset("waypoint_reached_time", data=res.waypoint_reached_time)
-        ev = f.create_group("events")
-        ev.create_dataset("failure_agent", data=np.array([a_ for a_, _ in setup.failures],
-                                                         dtype=np.int64))
-        ev.create_dataset("failure_time", data=np.array([t_ for _, t_ in setup.failures],
-                                                        dtype=float))
-        m = f.create_group("metrics")
-        for k, v in summary.items():
-            m.attrs[k] = v
-        g = setup.apf
-        m.attrs["de"] = cfg.apf.de
-        m.attrs["collision_radius"] = mc.collision_radius
-        m.attrs["occupancy_radius"] = mc.occupancy_radius
-        m.attrs["final_node_distance"] = met.node_distance
-        for k_, v_ in zip(("ka", "ks", "a", "kr", "r", "kl", "cm"), g.as_tuple(), strict=True):
-            m.attrs[f"apf_{k_}"] = v_
-        m.create_dataset("min_distance", data=met.min_distance)
-        m.create_dataset("centroid_distance", data=met.centroid_offset)
-        if checks:
-            e = f.create_group("expect")
-            for c in checks:
-                e.attrs[c.name] = f"{'ok' if c.ok else 'FAILED'}: expected {c.expected}, " \
-                                  f"measured {c.measured}"
-    return SwarmOutcome(out, res, met, summary, checks, elapsed)
+    settings = {"de": cfg.apf.de, "collision_radius": mc.collision_radius,
+                "occupancy_radius": mc.occupancy_radius}
+    apf = dict(zip(("ka", "ks", "a", "kr", "r", "kl", "cm"), setup.apf.as_tuple(),
+                   strict=True))
+    return SwarmResult(
+        config_yaml=normalized_yaml(cfg), **{**new_result_fields(),
+                                             "elapsed_s": time.perf_counter() - t0},
+        agent_model=setup.model, planar=setup.planar, dt=setup.dt, every=setup.every,
+        thesis_figure=cfg.output.figure or "", time=res.time, position=res.position,
+        velocity=res.velocity, alive=res.alive, attitude=res.attitude,
+        diverged=res.diverged, node_position=res.nodes, node_active=res.node_active,
+        waypoints=setup.nodes.waypoints, waypoint_reached_time=res.waypoint_reached_time,
+        failure_agent=np.array([a for a, _ in setup.failures], dtype=np.int64),
+        failure_time=np.array([t for _, t in setup.failures], dtype=float),
+        metrics={**summary, **settings}, min_distance=met.min_distance,
+        centroid_distance=met.centroid_offset, final_node_distance=met.node_distance,
+        apf={k: float(v) for k, v in apf.items()}, checks=checks)

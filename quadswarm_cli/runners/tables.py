@@ -12,12 +12,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from quadswarm_cli.errors import ResultFileError
 from quadswarm_cli.flight.params import GAIN_NAMES
-from quadswarm_cli.report import thesis
-from quadswarm_cli.results.hdf5 import open_result
+from quadswarm_cli.results import TuneResult, open_result
+from quadswarm_cli.tuning import thesis
 
 
 @dataclass(frozen=True)
@@ -37,27 +36,26 @@ class TuneSummary:
 
 def read_tune_summary(path: Path) -> TuneSummary:
     """The numbers a table needs from one finished tune file."""
-    with open_result(path, ("tune",)) as f:
-        cfg = yaml.safe_load(f.attrs["config"])
-        ref: dict[tuple[int, int], float] = {}
-        if "thesis" in f:
-            t = f["thesis"]
-            for n, k, c in zip(t["particles"][...], t["steps"][...], t["cost"][...],
-                               strict=True):
-                ref[(int(n), int(k))] = float(c)
-        return TuneSummary(
-            path=path,
-            table=thesis.table_of(cfg["signals"]["mode"], cfg["cost"]["kind"]),
-            optimizer=str(f.attrs["optimizer"]),
-            particles=int(cfg["pso"]["particles"]),
-            steps=int(cfg["pso"]["steps"]),
-            seed=int(f.attrs["seed"]),
-            gains=f["best/gains"][...],
-            cost=float(f["best/cost"].attrs["total"]),
-            elapsed_s=float(f.attrs["elapsed_s"]),
-            evaluations=int(f.attrs["evaluations"]),
-            thesis_costs=ref,
-        )
+    r = open_result(path, ("tune",))
+    assert isinstance(r, TuneResult) and r.best_gains is not None and r.best_cost is not None
+    cfg = r.config
+    ref: dict[tuple[int, int], float] = {}
+    if r.thesis is not None:
+        for n, k, c in zip(r.thesis.particles, r.thesis.steps, r.thesis.cost, strict=True):
+            ref[(int(n), int(k))] = float(c)
+    return TuneSummary(
+        path=path,
+        table=thesis.table_of(cfg["signals"]["mode"], cfg["cost"]["kind"]),
+        optimizer=r.optimizer,
+        particles=int(cfg["pso"]["particles"]),
+        steps=int(cfg["pso"]["steps"]),
+        seed=r.seed,
+        gains=r.best_gains,
+        cost=r.best_cost.total,
+        elapsed_s=r.elapsed_s,
+        evaluations=r.evaluations,
+        thesis_costs=ref,
+    )
 
 
 def collect(results_dir: Path) -> list[TuneSummary]:

@@ -1,37 +1,34 @@
-"""``quadswarm tune``: PSO (or the DE baseline) over the SMC gains, checkpointed every step."""
+"""``kind: tune``: PSO (or the DE baseline) over the SMC gains, in memory, optionally
+checkpointed every step."""
 
 from __future__ import annotations
 
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from quadswarm_cli.config.experiments import TuneConfig, bounds_of, cost_of, setup_of
+from quadswarm_cli.config.experiments import TuneConfig, bounds_of, cost_of, flight_setup_of
+from quadswarm_cli.config.loader import normalized_yaml
 from quadswarm_cli.errors import ConfigError, ResultFileError
-from quadswarm_cli.report import thesis
-from quadswarm_cli.results import tune_file
-from quadswarm_cli.results.hdf5 import now_iso
-from quadswarm_cli.runners.simulate import write_cost, write_responses
-from quadswarm_cli.tuning import pso
-from quadswarm_cli.tuning.cost import CostSettings, Evaluation, FlightSetup, evaluate
+from quadswarm_cli.results import (
+    Cost,
+    History,
+    ThesisComparison,
+    TuneResult,
+    new_result_fields,
+    now_iso,
+    open_result,
+)
+from quadswarm_cli.results.types import responses_of
+from quadswarm_cli.tuning import pso, thesis
+from quadswarm_cli.tuning.cost import CostSettings, FlightSetup, evaluate
 
-#: on_step(k, kf, best_cost, evaluations, seconds this session)
+#: progress(k, kf, best_cost, evaluations, seconds this session)
 StepCallback = Callable[[int, int, float, int, float], None]
-
-
-@dataclass(frozen=True)
-class TuneOutcome:
-    path: Path
-    best_gains: np.ndarray
-    best: Evaluation
-    elapsed_s: float
-    evaluations: int
-    simulations: int
-    resumed: bool
 
 
 class _Objective:
@@ -47,54 +44,61 @@ class _Objective:
         return ev.total
 
 
-def _pso_history(states: list[pso.PSOState], kf: int) -> dict[str, np.ndarray]:
-    ks = np.array([s.k for s in states])
-    return {
-        "positions": np.stack([s.x for s in states]),
-        "costs": np.stack([s.cost for s in states]),
-        "gbest": np.stack([s.gbest for s in states]),
-        "gbest_cost": np.array([s.gbest_cost for s in states]),
-        "weights": np.column_stack(pso.pso_weights(ks, kf)),
-    }
+def _pso_rows(s: pso.PSOState, kf: int) -> History:
+    w = np.column_stack(pso.pso_weights(np.array([s.k]), kf))
+    return History(s.x[None].copy(), s.cost[None].copy(), s.gbest[None].copy(),
+                   np.array([s.gbest_cost]), w)
 
 
-def _append(history: dict[str, np.ndarray], s: pso.PSOState, kf: int) -> dict[str, np.ndarray]:
-    row = _pso_history([s], kf)
-    return {k: np.concatenate([history[k], row[k]]) for k in history}
-
-
-def run_tune(
+def tune(
     cfg: TuneConfig,
-    config_yaml: str,
-    out: Path,
     *,
+    checkpoint: str | Path | None = None,
     resume: bool = False,
     fresh: bool = False,
-    on_step: StepCallback | None = None,
-) -> TuneOutcome:
-    """Run the tuning described by ``cfg``; ``out`` gets the result, ``out.partial`` the
-    checkpoint while running. Same config and seed give the same file (timings aside)."""
+    progress: StepCallback | None = None,
+) -> TuneResult:
+    """Run the tuning described by ``cfg`` and return its result (nothing is written
+    unless ``checkpoint`` is given).
+
+    Parameters
+    ----------
+    checkpoint:
+        A file rewritten atomically after every PSO step with the whole state
+        (history, swarm, RNG state), from which ``resume=True`` continues. It
+        is left in place when the run ends; ``TuneResult.save`` removes it once
+        the result file is written. An existing checkpoint is an error unless
+        ``resume`` or ``fresh`` (start again over it) is given.
+    progress:
+        Called after the initialisation and every step.
+
+    Same config and seed give the same result, timings aside, with or without
+    interruptions.
+    """
     if cfg.optimizer == "de":
         if resume:
             raise ConfigError("optimizer: de runs are not checkpointed; run again without "
                               "--resume", path="optimizer")
-        return _run_de(cfg, config_yaml, out, on_step)
-    setup, cost = setup_of(cfg), cost_of(cfg.cost)
+        return _tune_de(cfg, progress)
+    setup, cost = flight_setup_of(cfg), cost_of(cfg.cost)
     lower, upper = bounds_of(cfg.bounds)
     n, kf = cfg.pso.particles, cfg.pso.steps
+    config_yaml = normalized_yaml(cfg)
     objective = _Objective(setup, cost)
-    partial = tune_file.partial_path(out)
+    ckpt = None if checkpoint is None else Path(checkpoint)
     t0 = time.perf_counter()
 
     if resume:
-        if not partial.exists():
-            raise ResultFileError(f"{partial}: no partial run to resume")
-        rec = tune_file.read_checkpoint(partial)
+        if ckpt is None or not ckpt.exists():
+            raise ResultFileError(f"{ckpt}: no partial run to resume")
+        rec = open_result(ckpt, ("tune",), partial_ok=True)
+        assert isinstance(rec, TuneResult)
         if rec.config_yaml != config_yaml:
             raise ConfigError(
-                f"{partial} belongs to another config (its normalised config differs); "
-                "refusing to resume. Use the same config and --set overrides, or --fresh.",
-            )
+                f"{ckpt} belongs to another config (its normalised config differs); "
+                "refusing to resume. Use the same config and --set overrides, or --fresh.")
+        if not rec.partial or not rec.checkpoint or rec.rng_state is None:
+            raise ResultFileError(f"{ckpt}: no checkpoint in this file; cannot resume")
         state = pso.PSOState.from_arrays(rec.checkpoint)
         rng = np.random.default_rng()
         rng.bit_generator.state = rec.rng_state
@@ -102,74 +106,60 @@ def run_tune(
         rec.sessions += 1
         elapsed_before = rec.elapsed_s
     else:
-        if partial.exists() and not fresh:
+        if ckpt is not None and ckpt.exists() and not fresh:
             raise ResultFileError(
-                f"{partial}: a partial run of this output exists; continue it with --resume "
+                f"{ckpt}: a partial run of this output exists; continue it with --resume "
                 "or discard it with --fresh")
         rng = np.random.default_rng(cfg.seed)
         state = pso.initialize(objective, lower, upper, n, rng)
-        rec = tune_file.TuneRecord(
-            config_yaml=config_yaml, seed=cfg.seed, optimizer="pso",
-            history=_pso_history([state], kf), started=now_iso(), elapsed_s=0.0,
-            evaluations=state.evaluations, simulations=objective.simulations,
-        )
+        rec = TuneResult(config_yaml=config_yaml, **new_result_fields(), seed=cfg.seed,
+                         optimizer="pso", history=_pso_rows(state, kf), started=now_iso(),
+                         partial=True)
         elapsed_before = 0.0
 
-    def checkpoint() -> None:
+    def save_checkpoint() -> None:
         rec.checkpoint = state.to_arrays()
         rec.rng_state = rng.bit_generator.state
         rec.evaluations = state.evaluations
         rec.simulations = objective.simulations
         rec.elapsed_s = elapsed_before + time.perf_counter() - t0
-        tune_file.write(partial, rec, partial=True)
+        if ckpt is not None:
+            rec.save(ckpt)
 
     if not resume:
-        checkpoint()
-    if on_step:
-        on_step(state.k, kf, state.gbest_cost, state.evaluations, time.perf_counter() - t0)
+        save_checkpoint()
+    if progress:
+        progress(state.k, kf, state.gbest_cost, state.evaluations, time.perf_counter() - t0)
     while state.k < kf:
         state = pso.step(state, objective, lower, upper, kf, rng, cfg.pso.r_mode)
-        rec.history = _append(rec.history, state, kf)
-        checkpoint()
-        if on_step:
-            on_step(state.k, kf, state.gbest_cost, state.evaluations, time.perf_counter() - t0)
+        rec.history = rec.history.append(_pso_rows(state, kf))
+        save_checkpoint()
+        if progress:
+            progress(state.k, kf, state.gbest_cost, state.evaluations,
+                     time.perf_counter() - t0)
+    rec.evaluations, rec.simulations = state.evaluations, objective.simulations
+    return _finish(rec, state.gbest, setup, cost, elapsed_before + time.perf_counter() - t0,
+                   ckpt)
 
-    return _finish(out, rec, state.gbest, setup, cost, elapsed_before + time.perf_counter() - t0,
-                   state.evaluations, objective.simulations, resume, partial)
 
-
-def _finish(out, rec, best_gains, setup, cost, elapsed, evaluations, simulations, resumed,
-            partial: Path | None) -> TuneOutcome:
+def _finish(rec: TuneResult, best_gains: np.ndarray, setup: FlightSetup, cost: CostSettings,
+            elapsed: float, ckpt: Path | None) -> TuneResult:
+    """The finished result: the winner flown with responses, and the thesis's gain sets of
+    the matching table flown under this very config."""
     best = evaluate(best_gains[None], setup, cost, responses=True)
-    # the thesis's gain sets of the matching table, flown under this very config
     table = thesis.table_of(setup.mode, cost.kind)
     refs = thesis.runs_of(table) if table else []
-    ref_cost = evaluate(np.array([r.gains for r in refs]), setup, cost).total if refs else None
-
-    def write_best(group) -> None:
-        write_cost(group.create_group("cost"), best)
-        write_responses(group.create_group("response"), best)
-        if refs:
-            t = group.file.create_group("thesis")
-            t.attrs["table"] = table
-            t.create_dataset("gains", data=np.array([r.gains for r in refs]))
-            t.create_dataset("cost", data=ref_cost)
-            t.create_dataset("particles", data=np.array([r.particles for r in refs]))
-            t.create_dataset("steps", data=np.array([r.steps for r in refs]))
-            t.create_dataset("hours", data=np.array([r.hours for r in refs]))
-
-    rec.best_gains = np.asarray(best_gains, dtype=np.float64)
-    rec.write_best = write_best
-    rec.finished = now_iso()
-    rec.elapsed_s = elapsed
-    rec.evaluations = evaluations
-    rec.simulations = simulations
-    rec.checkpoint, rec.rng_state = {}, None
-    tune_file.write(out, rec, partial=False)
-    if partial is not None and partial.exists():
-        partial.unlink()
-    return TuneOutcome(path=out, best_gains=rec.best_gains, best=best, elapsed_s=elapsed,
-                       evaluations=evaluations, simulations=simulations, resumed=resumed)
+    comparison = None
+    if refs:
+        gains = np.array([r.gains for r in refs])
+        comparison = ThesisComparison(
+            table=table, gains=gains, cost=evaluate(gains, setup, cost).total,
+            particles=np.array([r.particles for r in refs]),
+            steps=np.array([r.steps for r in refs]), hours=np.array([r.hours for r in refs]))
+    return replace(rec, best_gains=np.asarray(best_gains, dtype=np.float64),
+                   best_cost=Cost.from_evaluation(best), best_response=responses_of(best),
+                   thesis=comparison, finished=now_iso(), elapsed_s=elapsed, partial=False,
+                   checkpoint={}, rng_state=None, checkpoint_path=ckpt)
 
 
 def de_budget(n: int, kf: int) -> tuple[int, int]:
@@ -179,12 +169,11 @@ def de_budget(n: int, kf: int) -> tuple[int, int]:
     return pop, generations
 
 
-def _run_de(cfg: TuneConfig, config_yaml: str, out: Path,
-            on_step: StepCallback | None) -> TuneOutcome:
+def _tune_de(cfg: TuneConfig, progress: StepCallback | None) -> TuneResult:
     """scipy's differential evolution at PSO's evaluation budget, same batched objective."""
     from scipy.optimize import differential_evolution
 
-    setup, cost = setup_of(cfg), cost_of(cfg.cost)
+    setup, cost = flight_setup_of(cfg), cost_of(cfg.cost)
     lower, upper = bounds_of(cfg.bounds)
     objective = _Objective(setup, cost)
     pop, generations = de_budget(cfg.pso.particles, cfg.pso.steps)
@@ -192,7 +181,7 @@ def _run_de(cfg: TuneConfig, config_yaml: str, out: Path,
     init = lower + rng.random((pop, lower.size)) * (upper - lower)
     started = now_iso()
     t0 = time.perf_counter()
-    rows: dict[str, list] = {"positions": [], "costs": [], "gbest": [], "gbest_cost": []}
+    rows: dict[str, list] = {"positions": [], "costs": [], "best": [], "best_cost": []}
     best = [np.inf, None]
     evaluations = [0]
 
@@ -205,22 +194,20 @@ def _run_de(cfg: TuneConfig, config_yaml: str, out: Path,
             best[0], best[1] = float(c[j]), xs[j].copy()
         rows["positions"].append(xs)
         rows["costs"].append(c)
-        rows["gbest"].append(best[1].copy())
-        rows["gbest_cost"].append(best[0])
-        if on_step:
-            on_step(len(rows["costs"]) - 1, generations, best[0], evaluations[0],
-                    time.perf_counter() - t0)
+        rows["best"].append(best[1].copy())
+        rows["best_cost"].append(best[0])
+        if progress:
+            progress(len(rows["costs"]) - 1, generations, best[0], evaluations[0],
+                     time.perf_counter() - t0)
         return c
 
     differential_evolution(
         func, list(zip(lower, upper, strict=True)), init=init, maxiter=generations,
         tol=0.0, atol=0.0, polish=False, vectorized=True, updating="deferred", rng=rng,
     )
-    history = {k: np.stack([np.asarray(v) for v in rows[k]]) for k in rows}
-    rec = tune_file.TuneRecord(
-        config_yaml=config_yaml, seed=cfg.seed, optimizer="de", history=history,
-        started=started, elapsed_s=0.0, evaluations=evaluations[0],
-        simulations=objective.simulations,
-    )
-    return _finish(out, rec, best[1], setup, cost, time.perf_counter() - t0, evaluations[0],
-                   objective.simulations, False, None)
+    history = History(*(np.stack([np.asarray(v) for v in rows[k]])
+                        for k in ("positions", "costs", "best", "best_cost")))
+    rec = TuneResult(config_yaml=normalized_yaml(cfg), **new_result_fields(), seed=cfg.seed,
+                     optimizer="de", history=history, started=started,
+                     evaluations=evaluations[0], simulations=objective.simulations)
+    return _finish(rec, best[1], setup, cost, time.perf_counter() - t0, None)

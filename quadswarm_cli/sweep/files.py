@@ -11,10 +11,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import h5py
-
+from quadswarm_cli import results
 from quadswarm_cli.errors import ResultFileError
-from quadswarm_cli.results.hdf5 import open_result
 
 #: root attributes a sweep adds to each run's file (prefix + worker_info() key)
 WORKER_PREFIX = "worker_"
@@ -34,35 +32,31 @@ def work_path(sweep_dir: Path, digest: str) -> Path:
 def is_complete(path: Path, config_yaml: str, kind: str) -> bool:
     """``path`` is a finished (not partial) result file of ``kind`` with this config."""
     try:
-        with open_result(path, (kind,)) as f:
-            return str(f.attrs["config"]) == config_yaml
+        return str(results.read_header(path, (kind,))["config"]) == config_yaml
     except (ResultFileError, OSError, KeyError):
         return False
 
 
 def stamp(path: Path, attrs: dict[str, object]) -> None:
     """Add root attributes ``worker_<key>`` to a (staged) result file."""
-    with h5py.File(path, "a") as f:
-        for k, v in attrs.items():
-            f.attrs[WORKER_PREFIX + k] = v
+    results.stamp(path, {WORKER_PREFIX + k: v for k, v in attrs.items()})
 
 
 def root_facts(path: Path) -> tuple[str, float, dict[str, object]]:
     """``(kind, elapsed_s, worker facts)`` of a finished result file; the facts include
     ``quadswarm_version``, the version that made it."""
-    with open_result(path) as f:
-        worker = {k.removeprefix(WORKER_PREFIX): _plain(v) for k, v in f.attrs.items()
-                  if k.startswith(WORKER_PREFIX)}
-        worker["quadswarm_version"] = str(f.attrs["quadswarm_version"])
-        return str(f.attrs["kind"]), float(f.attrs.get("elapsed_s", float("nan"))), worker
+    attrs = results.read_header(path)
+    worker = {k.removeprefix(WORKER_PREFIX): v for k, v in attrs.items()
+              if k.startswith(WORKER_PREFIX)}
+    worker["quadswarm_version"] = str(attrs["quadswarm_version"])
+    return str(attrs["kind"]), float(attrs.get("elapsed_s", float("nan"))), worker
 
 
 def version_of(path: Path) -> str | None:
     """The quadswarm version that wrote a result file or checkpoint (``None`` if the file
     is missing or unreadable)."""
     try:
-        with open_result(path, partial_ok=True) as f:
-            return str(f.attrs["quadswarm_version"])
+        return str(results.read_header(path, partial_ok=True)["quadswarm_version"])
     except (ResultFileError, OSError, KeyError):
         return None
 
@@ -71,7 +65,3 @@ def checkpoint_of(sweep_dir: Path, digest: str) -> Path:
     """The checkpoint of a staged run (``work/<hash>.h5.partial``)."""
     work = work_path(sweep_dir, digest)
     return work.with_name(work.name + ".partial")
-
-
-def _plain(v: object) -> object:
-    return v.item() if hasattr(v, "item") else v

@@ -1,12 +1,11 @@
 """Which runner a sweep calls for each experiment ``kind``, and how it reads the result.
 
 A kind is added by registering its runner (any ``run(cfg, config_yaml, out) ->
-outcome`` with ``outcome.elapsed_s``, writing one result file at ``out``)::
+result`` with ``result.elapsed_s``, writing one result file at ``out``)::
 
-    from quadswarm_cli.runners.swarm import run_swarm
     from quadswarm_cli.sweep.registry import register
 
-    register("swarm", run_swarm)
+    register("swarm", run_swarm_task)
 
 The functions must be importable module-level functions (Dask sends them to
 the workers by reference).
@@ -79,34 +78,34 @@ def register(kind: str, run: Runner, *, can_resume: ResumeCheck | None = None,
 # --- kind: tune ---------------------------------------------------------------------------
 
 def run_tune_task(cfg: Any, config_yaml: str, out: Path, **options: Any) -> Any:
-    """:func:`~quadswarm_cli.runners.tune.run_tune` (imported on first use)."""
-    from quadswarm_cli.runners.tune import run_tune
+    """:func:`quadswarm_cli.api.tune` checkpointed in ``out.partial``, saved at ``out``."""
+    from quadswarm_cli.api import tune
+    from quadswarm_cli.results import partial_path
 
-    return run_tune(cfg, config_yaml, out, **options)
+    result = tune(cfg, checkpoint=partial_path(out), **options)
+    result.save(out)
+    return result
 
 
 def tune_can_resume(out: Path, config_yaml: str) -> bool:
     """``out.partial`` exists, is a readable checkpoint, and is of this very config."""
-    from quadswarm_cli.results import tune_file
+    from quadswarm_cli.results import open_result, partial_path
 
-    partial = tune_file.partial_path(out)
+    partial = partial_path(out)
     if not partial.exists():
         return False
     try:
-        rec = tune_file.read_checkpoint(partial)
+        rec = open_result(partial, ("tune",), partial_ok=True)
     except Exception:  # unreadable, truncated, foreign: start again (fresh)
         return False
     return rec.config_yaml == config_yaml
 
 
 def tune_summary(path: Path) -> dict[str, float]:
-    """The winner's eight gains and its cost J (``/best/cost`` attribute ``total``)."""
-    from quadswarm_cli.flight.params import GAIN_NAMES
-    from quadswarm_cli.runners.tables import read_tune_summary
+    """The winner's eight gains and its cost J."""
+    from quadswarm_cli.results import read_summary
 
-    s = read_tune_summary(path)
-    return {**{n: float(g) for n, g in zip(GAIN_NAMES, s.gains, strict=True)},
-            "best_cost": s.cost}
+    return read_summary(path)
 
 
 def tune_warm_up() -> None:
@@ -141,21 +140,20 @@ register("tune", run_tune_task, can_resume=tune_can_resume, summarize=tune_summa
 # --- kind: swarm --------------------------------------------------------------------------
 
 def run_swarm_task(cfg: Any, config_yaml: str, out: Path, **options: Any) -> Any:
-    """:func:`~quadswarm_cli.runners.swarm.run_swarm`; a swarm run is not checkpointed, so
-    ``resume``/``fresh`` are ignored (an interrupted swarm run starts again)."""
-    from quadswarm_cli.runners.swarm import run_swarm
+    """:func:`quadswarm_cli.api.swarm`, saved at ``out``; a swarm run is not checkpointed,
+    so ``resume``/``fresh`` are ignored (an interrupted swarm run starts again)."""
+    from quadswarm_cli.api import swarm
 
-    return run_swarm(cfg, config_yaml, out)
+    result = swarm(cfg)
+    result.save(out)
+    return result
 
 
 def swarm_summary(path: Path) -> dict[str, float]:
-    """The scalar ``/metrics`` attributes of a swarm file."""
-    from quadswarm_cli.results.hdf5 import open_result
+    """The scalar metrics of a swarm file that a sweep summary averages."""
+    from quadswarm_cli.results import read_summary
 
-    keys = ("min_separation", "collisions", "nodes_occupied", "settle_time",
-            "final_nn_median", "final_centroid_distance")
-    with open_result(path, ("swarm",)) as f:
-        return {k: float(f["metrics"].attrs[k]) for k in keys if k in f["metrics"].attrs}
+    return read_summary(path)
 
 
 register("swarm", run_swarm_task, summarize=swarm_summary)

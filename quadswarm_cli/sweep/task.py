@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import os
-import platform
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from quadswarm_cli.runtime import machine_facts
 from quadswarm_cli.sweep import files
 from quadswarm_cli.sweep.registry import RunKind
 from quadswarm_cli.sweep.spec import RunSpec
@@ -81,14 +81,8 @@ class _Threads:
 
 
 def worker_info() -> dict[str, object]:
-    """Where this thread runs: host, pid, the versions that decide the numbers, and the
-    numba threads its kernels use."""
-    import numba
-    import numpy as np
-
-    return {"host": platform.node(), "pid": os.getpid(),
-            "python": platform.python_version(), "numpy": np.__version__,
-            "numba": numba.__version__, "numba_threads": numba.get_num_threads()}
+    """Where this thread runs (:func:`~quadswarm_cli.runtime.machine_facts`)."""
+    return machine_facts()
 
 
 def _describe(exc: BaseException) -> str:

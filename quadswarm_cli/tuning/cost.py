@@ -26,6 +26,7 @@ import numpy as np
 from quadswarm_cli.flight.params import Vehicle
 from quadswarm_cli.flight.signals import Mode, SignalSpec, reference_table, signal_sets
 from quadswarm_cli.flight.simulate import Engine, FlightResult, Integrator, fly, n_steps_for
+from quadswarm_cli.tuning import defaults
 
 TERMS: tuple[str, ...] = ("tau", "E", "T", "W", "V")
 
@@ -53,8 +54,9 @@ class CostSettings:
     """Cost function and its weights. ``alpha[term]`` is ``(4,)`` per channel."""
 
     kind: str = "full"  # "full" (3.3) or "mse" (3.5)
-    alpha: dict[str, np.ndarray] = field(default_factory=dict)
-    alpha_mse: np.ndarray = field(default_factory=lambda: np.ones(4))
+    alpha: dict[str, np.ndarray] = field(
+        default_factory=lambda: {t: np.array(a) for t, a in defaults.ALPHA.items()})
+    alpha_mse: np.ndarray = field(default_factory=lambda: np.array(defaults.ALPHA_MSE))
     steady_rate: float = 0.05
     steady_hold: float = 0.5
     tau_penalty: float = 20.0
@@ -190,7 +192,7 @@ def evaluate(
             "W": np.sum(np.abs(u)[:-1], axis=0) * dt,
             "V": np.sum(np.abs(us)[:-1], axis=0) * dt,
         }
-        weighted = {k: v * np.asarray(cost.alpha.get(k, np.ones(4))) for k, v in terms.items()}
+        weighted = {k: v * np.asarray(cost.alpha[k]) for k, v in terms.items()}
     total = sum(w.sum(axis=1) for w in weighted.values())
     total = np.where(diverged | ~np.isfinite(total), cost.divergence_penalty, total)
     return Evaluation(total=total, terms=terms, weighted=weighted, settled=settled,

@@ -1,7 +1,8 @@
-"""The thesis's published results (MODEL.md section 3), to set beside ours.
+"""The thesis's published results (Tables 3.1-3.3), to set beside ours.
 
 Data only: these numbers are never used to compute a result, only printed
-next to one (and flown as reference gain sets under the user's own cost).
+next to one, flown as reference gain sets under the user's own cost, and
+used as the default gains of quadcopter swarm agents (:data:`FINAL_GAINS`).
 """
 
 from __future__ import annotations
@@ -30,6 +31,9 @@ THESIS_RUNS: tuple[ThesisRun, ...] = (
     ThesisRun("3.3", 100, 10, (13.96, 20.14, 10.95, 28.89, 2.63, 3.08, 1.54, 2.11), 1.53),
     ThesisRun("3.3", 30, 100, (33.04, 22.13, 19.05, 22.23, 3.53, 2.92, 1.81, 2.55), 4.33),
 )
+
+#: the thesis's final choice (coupled, N = 30, kf = 100, cost (3.3)): Table 3.1's third row
+FINAL_GAINS: tuple[float, ...] = THESIS_RUNS[2].gains
 
 TABLE_TITLES = {
     "3.1": "Table 3.1: coupled responses, cost (3.3)",

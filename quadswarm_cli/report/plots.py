@@ -1,8 +1,9 @@
-"""``quadswarm plot``: the thesis's figures from a result file (reads HDF5 only).
+"""The thesis's figures from a result object (``Result.plot``) or file (``quadswarm plot``).
 
-:func:`plot_file` opens a file, picks the figures that fit its ``kind`` and
-writes each as ``<stem>_<name>.<fmt>``, with the thesis figure number in the
-name where there is one:
+:func:`figures_of_result` draws the figures that fit a result's ``kind``;
+:func:`plot_file` opens a file through the results layer and writes each as
+``<stem>_<name>.<fmt>``, with the thesis figure number in the name where
+there is one:
 
 * ``tune``: ``fig3.3_cost``, ``figA.2_gains``, ``figA.3_response`` and
   ``inputs`` (the winner's; a partial file has no winner yet), ``fig3.1_weights``
@@ -13,9 +14,10 @@ name where there is one:
   ``fig4.8_waypoints`` (if the run has waypoints), ``min_distance``,
   ``centroid_distance`` (Lemma 4.4.2), and with ``animate`` an ``animation.gif``.
 
-Large swarms are decimated while reading: at most :data:`MAX_AGENTS` agents'
+Large swarms are decimated for drawing: at most :data:`MAX_AGENTS` agents'
 trajectories (failed agents always among them) and :data:`MAX_SAMPLES` samples
 per line; every agent's start and end are still drawn. Titles say so.
+Figures are built without pyplot: no global backend is touched.
 """
 
 from __future__ import annotations
@@ -32,10 +34,16 @@ import yaml
 from quadswarm_cli.errors import ConfigError
 from quadswarm_cli.flight.params import GAIN_NAMES
 from quadswarm_cli.report import figures
-from quadswarm_cli.results.hdf5 import open_result
+from quadswarm_cli.results import (
+    Response,
+    Result,
+    SimulateResult,
+    SwarmResult,
+    TuneResult,
+    open_result,
+)
 
 if TYPE_CHECKING:
-    import h5py
     from matplotlib.figure import Figure
 
 FORMATS = ("png", "pdf", "svg")
@@ -86,36 +94,42 @@ def plot_file(path: Path, out_dir: Path, fmt: str = "png", partial_ok: bool = Fa
     ``partial_ok``) partial file raises :class:`ResultFileError`.
     """
     fmt = check_format(fmt)
-    import matplotlib
-
-    matplotlib.use("Agg")
     stem = result_stem(path)
     out_dir = Path(out_dir)
+    result = open_result(path, partial_ok=partial_ok)
+    out_dir.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
-    with open_result(path, partial_ok=partial_ok) as f:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        for name, fig in _draw(f):
-            target = out_dir / f"{stem}_{name}.{fmt}"
-            _save(fig, target, fmt)
-            fig.clear()
-            written.append(target)
-        if animate and str(f.attrs["kind"]) == "swarm":
-            target = out_dir / f"{stem}_animation.gif"
-            tmp = target.with_name(f"{target.stem}.tmp.gif")  # PIL picks the format by suffix
-            try:
-                _swarm_animation(f, tmp)
-                os.replace(tmp, target)
-            finally:
-                tmp.unlink(missing_ok=True)
-            written.append(target)
+    for name, fig in figures_of_result(result):
+        target = out_dir / f"{stem}_{name}.{fmt}"
+        _save(fig, target, fmt)
+        fig.clear()
+        written.append(target)
+    if animate and isinstance(result, SwarmResult):
+        target = out_dir / f"{stem}_animation.gif"
+        tmp = target.with_name(f"{target.stem}.tmp.gif")  # PIL picks the format by suffix
+        try:
+            _swarm_animation(result, tmp)
+            os.replace(tmp, target)
+        finally:
+            tmp.unlink(missing_ok=True)
+        written.append(target)
     return written
 
 
 def figures_of(path: Path, partial_ok: bool = False) -> list[tuple[str, Figure]]:
-    """``(name, Figure)`` of every figure that fits the file, without saving (for
-    inspection and tests; :func:`plot_file` draws them one at a time instead)."""
-    with open_result(path, partial_ok=partial_ok) as f:
-        return list(_draw(f))
+    """``(name, Figure)`` of every figure that fits the file, without saving."""
+    return list(figures_of_result(open_result(path, partial_ok=partial_ok)))
+
+
+def save_figures(figs: dict[str, Figure], out_dir: Path, fmt: str = "png") -> list[Path]:
+    """Write ``{name: Figure}`` as ``<out_dir>/<name>.<fmt>`` (atomically each)."""
+    fmt = check_format(fmt)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, fig in figs.items():
+        _save(fig, out_dir / f"{name}.{fmt}", fmt)
+        written.append(out_dir / f"{name}.{fmt}")
+    return written
 
 
 def _save(fig: Figure, target: Path, fmt: str) -> None:
@@ -128,29 +142,28 @@ def _save(fig: Figure, target: Path, fmt: str) -> None:
         tmp.unlink(missing_ok=True)
 
 
-def _draw(f: h5py.File) -> Iterator[tuple[str, Figure]]:
-    kind = str(f.attrs["kind"])
-    if kind == "tune":
-        yield from _tune_figures(f)
-    elif kind == "simulate":
-        yield from _simulate_figures(f)
-    else:
-        yield from _swarm_figures(f)
+def figures_of_result(result: Result) -> Iterator[tuple[str, Figure]]:
+    """``(name, Figure)`` of every figure that fits the result's kind."""
+    if isinstance(result, TuneResult):
+        yield from _tune_figures(result)
+    elif isinstance(result, SimulateResult):
+        yield from _simulate_figures(result)
+    elif isinstance(result, SwarmResult):
+        yield from _swarm_figures(result)
 
 
-def _config(f: h5py.File) -> dict[str, Any]:
+def _config(r: Result) -> dict[str, Any]:
     try:
-        cfg = yaml.safe_load(str(f.attrs.get("config", ""))) or {}
+        cfg = yaml.safe_load(r.config_yaml) or {}
     except yaml.YAMLError:
         return {}
     return cfg if isinstance(cfg, dict) else {}
 
 
-def _tests(group: h5py.Group, keys: tuple[str, ...]) -> dict[str, tuple[np.ndarray, ...]]:
-    """``{test: (time, <keys>...)}`` of a ``response`` group, step before sine."""
-    order = [t for t in ("step", "sine") if t in group] + sorted(
-        t for t in group if t not in ("step", "sine"))
-    return {t: (group[t]["time"][...], *(group[t][k][...] for k in keys)) for t in order}
+def _tests(responses: dict[str, Response], keys: tuple[str, ...]
+           ) -> dict[str, tuple[np.ndarray, ...]]:
+    """``{test: (time, <keys>...)}`` of the responses, step before sine."""
+    return {t: (r.time, *(getattr(r, k) for k in keys)) for t, r in responses.items()}
 
 
 def _mode_note(cfg: dict[str, Any]) -> str:
@@ -163,14 +176,14 @@ def _mode_note(cfg: dict[str, Any]) -> str:
 # ----------------------------------------------------------------------------- tune
 
 
-def _tune_figures(f: h5py.File) -> Iterator[tuple[str, Figure]]:
-    cfg = _config(f)
-    opt = str(f.attrs.get("optimizer", "pso"))
-    g = f[opt]
-    costs, gbest_cost = g["costs"][...], g["gbest_cost"][...]
-    positions, gbest = g["positions"][...], g["gbest"][...]
+def _tune_figures(r: TuneResult) -> Iterator[tuple[str, Figure]]:
+    cfg = _config(r)
+    opt = r.optimizer
+    h = r.history
+    costs, gbest_cost = h.costs, h.best_cost
+    positions, gbest = h.positions, h.best
     n_rec, n = costs.shape
-    partial = bool(f.attrs.get("partial", False))
+    partial = r.partial
     planned = (cfg.get("pso") or {}).get("steps")
     if opt == "de":
         member, step, head = "member", "generation", f"DE, population {n}"
@@ -195,35 +208,33 @@ def _tune_figures(f: h5py.File) -> Iterator[tuple[str, Figure]]:
         positions, lower, upper, GAIN_NAMES, gbest=gbest, member=member, step=step,
         title=f"{head}: gains of every {member} inside the bounds")
 
-    if "best/response" in f:
-        total = f["best/cost"].attrs.get("total") if "best/cost" in f else None
-        cost = f", J = {float(total):.4g}" if total is not None else ""
-        resp = f["best/response"]
+    if r.best_response:
+        cost = f", J = {r.best_cost.total:.4g}" if r.best_cost is not None else ""
+        resp = r.best_response
         yield "figA.3_response", figures.responses(
-            {t: v for t, v in _tests(resp, ("y", "y_d")).items()},
+            _tests(resp, ("y", "y_d")),
             title=f"{head}: responses of the best gains{cost}{_mode_note(cfg)}")
         yield "inputs", figures.inputs(
             _tests(resp, ("u",)), title=f"{head}: inputs of the best gains{cost}")
 
-    if "weights" in g:
+    if h.weights is not None:
         yield "fig3.1_weights", figures.pso_weights(
-            g["weights"][...], title=f"{head}: PSO weights (3.2)")
+            h.weights, title=f"{head}: PSO weights (3.2)")
 
 
 # ----------------------------------------------------------------------------- simulate
 
 
-def _simulate_figures(f: h5py.File) -> Iterator[tuple[str, Figure]]:
-    cfg = _config(f)
-    total = f["cost"].attrs.get("total") if "cost" in f else None
-    cost = f", J = {float(total):.4g}" if total is not None else ""
-    diverged = " DIVERGED" if "cost" in f and bool(f["cost"].attrs.get("diverged")) else ""
+def _simulate_figures(r: SimulateResult) -> Iterator[tuple[str, Figure]]:
+    cfg = _config(r)
+    cost = f", J = {r.cost.total:.4g}" if r.cost is not None else ""
+    diverged = " DIVERGED" if r.cost is not None and r.cost.diverged else ""
     gains = cfg.get("gains") or {}
     gain_text = ", ".join(f"{k}={float(gains[k]):.4g}" for k in GAIN_NAMES if k in gains)
     head = f"Simulation{cost}{diverged}{_mode_note(cfg)}"
     if gain_text:
         head += f"\n{gain_text}"
-    resp = f["response"]
+    resp = r.responses
     yield "response", figures.responses(_tests(resp, ("y", "y_d")), title=head)
     yield "inputs", figures.inputs(_tests(resp, ("u",)), title=head)
 
@@ -231,53 +242,23 @@ def _simulate_figures(f: h5py.File) -> Iterator[tuple[str, Figure]]:
 # ----------------------------------------------------------------------------- swarm
 
 
-def _rows_cols(ds: h5py.Dataset, rows: np.ndarray, cols: np.ndarray | None = None) -> np.ndarray:
-    """``ds[rows][:, cols]`` (``cols`` None: all), read in blocks of rows so that memory
-    stays about ``len(rows) x len(cols)`` however large the dataset."""
-    n_rows, n_cols = ds.shape[:2]
-    every_col = cols is None or cols.size == n_cols
-    if ds.size <= 4_000_000:  # small: read it whole, select in memory
-        data = ds[...]
-        return data[rows] if every_col else data[rows][:, cols]
-    sel_cols: Any = slice(None) if every_col else cols.tolist()
-    block = max(1, 4_000_000 // max(1, ds.size // n_rows))
-    parts = []
-    for a in range(0, n_rows, block):
-        b = min(a + block, n_rows)
-        inside = rows[(rows >= a) & (rows < b)]
-        if inside.size:
-            parts.append(ds[a:b, sel_cols][inside - a])
-    return np.concatenate(parts)
-
-
-def _opt(f: h5py.File, name: str) -> np.ndarray | None:
-    return f[name][...] if name in f else None
-
-
-def _attr(group: Any, name: str) -> float | None:
-    v = group.attrs.get(name) if group is not None else None
-    return None if v is None else float(v)
-
-
-def _swarm_figures(f: h5py.File) -> Iterator[tuple[str, Figure]]:
-    time = f["time"][...]
-    pos_ds = f["agents/position"]
-    n_t, n = pos_ds.shape[:2]
-    planar = bool(f.attrs.get("planar", False))
-    model = str(f.attrs.get("agent_model", "agent"))
-    failure_agent = _opt(f, "events/failure_agent")
-    failure_time = _opt(f, "events/failure_time")
-    failure_agent = np.array([], dtype=int) if failure_agent is None else failure_agent
-    failure_time = np.array([]) if failure_time is None else failure_time
+def _swarm_figures(r: SwarmResult) -> Iterator[tuple[str, Figure]]:
+    time = r.time
+    pos_all = r.position
+    n_t, n = pos_all.shape[:2]
+    planar = r.planar
+    model = r.agent_model
+    failure_agent = np.asarray(r.failure_agent, dtype=int)
+    failure_time = np.asarray(r.failure_time, dtype=float)
 
     agents = figures.pick_agents(n, MAX_AGENTS, keep=failure_agent.tolist())
     samples = figures.pick_samples(n_t, MAX_SAMPLES)
-    position = _rows_cols(pos_ds, samples, agents)
+    position = pos_all[samples][:, agents]
     t = time[samples]
-    start, end = pos_ds[0], pos_ds[n_t - 1]
-    node_pos = _rows_cols(f["nodes/position"], samples) if "nodes/position" in f else None
-    node_act = _rows_cols(f["nodes/active"], samples) if "nodes/active" in f else None
-    n_nodes = 0 if node_pos is None else node_pos.shape[1]
+    start, end = pos_all[0], pos_all[n_t - 1]
+    node_pos = r.node_position[samples]
+    node_act = r.node_active[samples]
+    n_nodes = node_pos.shape[1]
 
     head = (f"{n} {model} agent{'s' if n != 1 else ''}, {n_nodes} node"
             f"{'s' if n_nodes != 1 else ''}{', planar' if planar else ''}")
@@ -290,9 +271,9 @@ def _swarm_figures(f: h5py.File) -> Iterator[tuple[str, Figure]]:
     ends = "; o start, x end of every agent" if agents.size < n else ""
 
     at = np.clip(np.searchsorted(time, failure_time), 0, n_t - 1)
-    failed = np.array([pos_ds[int(k), int(a)] for k, a in zip(at, failure_agent, strict=True)
+    failed = np.array([pos_all[int(k), int(a)] for k, a in zip(at, failure_agent, strict=True)
                        if 0 <= a < n]).reshape(-1, 3)
-    fig_no = str(f.attrs.get("thesis_figure", ""))
+    fig_no = r.thesis_figure
     prefix = f"fig{fig_no}_" if fig_no else ""
     yield prefix + ("trajectories_xy" if planar else "trajectories"), figures.trajectories(
         position, node_pos, node_act, planar=planar, start=start, end=end,
@@ -304,43 +285,37 @@ def _swarm_figures(f: h5py.File) -> Iterator[tuple[str, Figure]]:
         planar=planar, agent_ids=agents.tolist(),
         title=f"{head}: positions against time{decimated}")
 
-    if "nodes/waypoints" in f:
-        waypoints = f["nodes/waypoints"][...]
-        reached = _opt(f, "nodes/waypoint_reached_time")
+    if r.waypoints is not None:
+        waypoints = r.waypoints
+        reached = r.waypoint_reached_time
         reached = np.zeros(len(waypoints)) if reached is None else reached
         yield "fig4.8_waypoints", figures.waypoint_path(
             position, waypoints, reached, planar=planar, agent_ids=agents.tolist(),
             title=f"{head}: waypoint path, {int((reached >= 0).sum())} of "
                   f"{len(waypoints)} reached{decimated}")
 
-    metrics = f["metrics"] if "metrics" in f else None
-    if metrics is not None and "min_distance" in metrics:
-        d = metrics["min_distance"][...]
-        if np.isfinite(d).any():
-            yield "min_distance", figures.min_distance(
-                time, d, de=_attr(metrics, "de"),
-                collision_radius=_attr(metrics, "collision_radius"),
-                min_separation=_attr(metrics, "min_separation"),
-                min_separation_time=_attr(metrics, "min_separation_time"),
-                title=f"{head}: minimum distance between live agents")
-    if metrics is not None and "centroid_distance" in metrics:
-        c = metrics["centroid_distance"][...]
-        if np.isfinite(c).any():
-            yield "centroid_distance", figures.centroid_distance(
-                time, c, title=f"{head}: swarm centroid distance (Lemma 4.4.2)")
+    m = r.metrics
+    d = r.min_distance
+    if d.size and np.isfinite(d).any():
+        yield "min_distance", figures.min_distance(
+            time, d, de=_attr(m, "de"), collision_radius=_attr(m, "collision_radius"),
+            min_separation=_attr(m, "min_separation"),
+            min_separation_time=_attr(m, "min_separation_time"),
+            title=f"{head}: minimum distance between live agents")
+    c = r.centroid_distance
+    if c.size and np.isfinite(c).any():
+        yield "centroid_distance", figures.centroid_distance(
+            time, c, title=f"{head}: swarm centroid distance (Lemma 4.4.2)")
 
 
-def _swarm_animation(f: h5py.File, target: Path) -> Path:
-    time = f["time"][...]
-    frames = figures.pick_samples(time.size, MAX_FRAMES)
-    n = f["agents/position"].shape[1]
-    planar = bool(f.attrs.get("planar", False))
-    model = str(f.attrs.get("agent_model", "agent"))
+def _attr(metrics: dict[str, Any], name: str) -> float | None:
+    v = metrics.get(name)
+    return None if v is None else float(v)
 
-    def rows(name: str) -> np.ndarray | None:
-        return _rows_cols(f[name], frames) if name in f else None
 
+def _swarm_animation(r: SwarmResult, target: Path) -> Path:
+    frames = figures.pick_samples(r.time.size, MAX_FRAMES)
     return figures.swarm_animation(
-        time[frames], rows("agents/position"), target, alive=rows("agents/alive"),
-        node_position=rows("nodes/position"), node_active=rows("nodes/active"),
-        planar=planar, title=f"{n} {model} agents", max_frames=MAX_FRAMES)
+        r.time[frames], r.position[frames], target, alive=r.alive[frames],
+        node_position=r.node_position[frames], node_active=r.node_active[frames],
+        planar=r.planar, title=f"{r.n_agents} {r.agent_model} agents", max_frames=MAX_FRAMES)

@@ -1,0 +1,84 @@
+"""The Python API: every capability of quadswarm as a function that runs in memory and
+returns a result object. The command line calls exactly these.
+
+>>> import quadswarm_cli as qs
+>>> cfg = qs.load_config("pso_quick", set=["simulation.t_f=1"])  # doctest: +SKIP
+>>> result = qs.tune(cfg)                                          # doctest: +SKIP
+>>> result.best_gains, result.best_cost.total                     # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel
+
+from quadswarm_cli.config.loader import apply_overrides, load, validate
+from quadswarm_cli.config.shipped import resolve
+from quadswarm_cli.errors import ConfigError
+from quadswarm_cli.results import Result, SimulateResult, SwarmResult, TuneResult
+from quadswarm_cli.results import open_result as _open_result
+from quadswarm_cli.runners.simulate import simulate as _simulate
+from quadswarm_cli.runners.swarm import ProgressCallback
+from quadswarm_cli.runners.swarm import swarm as _swarm
+from quadswarm_cli.runners.tune import StepCallback
+from quadswarm_cli.runners.tune import tune as _tune
+
+__all__ = ["load_config", "open_result", "simulate", "swarm", "tune"]
+
+
+def load_config(source: str | Path | Mapping[str, Any] | BaseModel,
+                set: Sequence[str] | None = None) -> BaseModel:  # noqa: A002 - as --set
+    """A validated experiment config.
+
+    ``source`` is a YAML file, the name of a shipped config (``"pso_30x100"``),
+    a mapping (the YAML's content), or a config already loaded. ``set`` is a
+    list of ``"key.path=value"`` overrides with exactly the meaning and the
+    errors of ``--set``. Bad input raises
+    :class:`~quadswarm_cli.errors.ConfigError` naming the key path.
+    """
+    overrides = list(set or [])
+    if isinstance(source, BaseModel):
+        source = source.model_dump(mode="json")
+    if isinstance(source, Mapping):
+        return validate(apply_overrides(dict(source), overrides, None))
+    return load(resolve(source), overrides)
+
+
+def _config(config: Any, kind: str) -> BaseModel:
+    cfg = config if isinstance(config, BaseModel) else load_config(config)
+    if getattr(cfg, "kind", None) != kind:
+        raise ConfigError(f"kind is {getattr(cfg, 'kind', None)!r}; {kind}() runs kind: "
+                          f"{kind}", path="kind")
+    return cfg
+
+
+def simulate(config: Any) -> SimulateResult:
+    """Fly a ``kind: simulate`` config's gains through the step and sine tests."""
+    return _simulate(_config(config, "simulate"))
+
+
+def tune(config: Any, *, checkpoint: str | Path | None = None, resume: bool = False,
+         fresh: bool = False, progress: StepCallback | None = None) -> TuneResult:
+    """Tune the gains of a ``kind: tune`` config, in memory.
+
+    ``checkpoint=PATH`` rewrites PATH atomically after every step (the CLI's
+    ``<out>.partial``); ``resume=True`` continues from it; ``fresh=True``
+    starts again over it. ``progress(k, kf, best, evaluations, seconds)`` is
+    called after every step.
+    """
+    return _tune(_config(config, "tune"), checkpoint=checkpoint, resume=resume, fresh=fresh,
+                 progress=progress)
+
+
+def swarm(config: Any, *, progress: ProgressCallback | None = None) -> SwarmResult:
+    """Run a ``kind: swarm`` config: simulate, measure, check ``expect:``."""
+    return _swarm(_config(config, "swarm"), progress)
+
+
+def open_result(path: str | Path, *, partial: bool = False) -> Result:
+    """Read a result file back into its result object (checked: kind, schema version,
+    required datasets); ``partial=True`` allows an unfinished tune checkpoint."""
+    return _open_result(path, partial_ok=partial)

@@ -1,0 +1,51 @@
+"""``quadswarm show``: what a result file holds, as sections of ``{label: value}``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from quadswarm_cli.results import schema
+from quadswarm_cli.results.hdf5 import open_h5
+
+
+def describe(path: str | Path, partial_ok: bool = False) -> dict[str, dict[str, Any]]:
+    """Root attributes (the config aside), every dataset with its dimensions, shape and
+    units, and the costs, gains and metrics of the file's kind (plain values)."""
+    with open_h5(Path(path), partial_ok=partial_ok) as f:
+        attrs = {k: _plain(v) for k, v in schema.read_attrs(f).items() if k != "config"}
+        sections: dict[str, dict[str, Any]] = {"file": {"path": str(path), **attrs}}
+        datasets: dict[str, Any] = {}
+
+        def visit(name: str, obj: object) -> None:
+            if isinstance(obj, h5py.Dataset) and not obj.is_scale:
+                dims = ", ".join(d.label or (d[0].name.rsplit("/", 1)[-1] if len(d) else "?")
+                                 for d in obj.dims)
+                units = obj.attrs.get("units", "")
+                datasets["/" + name] = f"({dims}) {obj.shape} {obj.dtype} [{units}]"
+
+        f.visititems(visit)
+        sections["datasets"] = datasets
+        for group in ("cost", "best/cost", "metrics"):
+            if group in f:
+                sections[f"/{group}"] = {k: _plain(v) for k, v in
+                                         schema.read_attrs(f[group]).items()}
+        if "best/gains" in f:
+            names = schema.strings(f["gain"])
+            sections["/best/gains"] = {n: float(g) for n, g in
+                                       zip(names, f["best/gains"][...], strict=True)}
+        if "thesis" in f:
+            t = f["thesis"]
+            sections[f"thesis gains under this cost (Table {t.attrs['table']})"] = {
+                f"N={n}, kf={k}": float(c) for n, k, c in
+                zip(t["particles"][...], t["steps"][...], t["cost"][...], strict=True)}
+    return sections
+
+
+def _plain(v: Any) -> Any:
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    return v

@@ -1,0 +1,124 @@
+"""``kind = "swarm"`` files: an APF-SMC swarm run.
+
+Layout: root attributes (besides the common ones) ``agent_model``, ``planar``
+(0/1), ``dt``, ``every``, ``n_agents``, ``n_nodes``, ``expectations_met``
+(0/1), ``thesis_figure``; root coordinates ``time (S)`` s, ``agent (N)``
+(0-based index), ``node (M)``, ``axis`` = x, y, z;
+
+* ``/agents``: ``position (time, agent, axis)`` m, ``velocity`` m/s,
+  ``alive (time, agent)`` 0/1, ``attitude (time, agent, angle)`` rad (quadcopter
+  agents), ``diverged (agent)``;
+* ``/nodes``: ``position (time, node, axis)``, ``active (time, node)``; for a
+  waypoint run, coordinate ``waypoint``, ``waypoints (waypoint, axis)`` and
+  ``waypoint_reached_time (waypoint)`` s (-1: never);
+* ``/events``: coordinate ``failure``; ``failure_agent``, ``failure_time (failure)``;
+* ``/metrics``: the scalar metrics as attributes (what ``expect:`` checks),
+  the settings they used (``de``, ``collision_radius``, ``occupancy_radius``)
+  and the potential's gains ``apf_<name>``; ``min_distance (time)``,
+  ``centroid_distance (time)``, ``final_node_distance (node)`` m;
+* ``/expect``: coordinate ``check``; ``name``, ``expected``, ``measured``
+  (strings) and ``ok`` (0/1) per check (absent without ``expect:``).
+"""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+
+from quadswarm_cli.results import schema
+from quadswarm_cli.results.types import Check, SwarmResult
+
+REQUIRED = ("time", "agents/position", "agents/velocity", "agents/alive", "nodes/position",
+            "nodes/active", "metrics/min_distance")
+METRIC_SETTINGS = ("de", "collision_radius", "occupancy_radius")
+
+
+HEADER_KEYS = ("agent_model", "planar", "dt", "every", "n_agents", "n_nodes",
+               "expectations_met", "thesis_figure")
+
+
+def header(r: SwarmResult) -> dict:
+    return {"agent_model": r.agent_model, "planar": r.planar, "dt": r.dt, "every": r.every,
+            "n_agents": r.n_agents, "n_nodes": r.n_nodes, "expectations_met": r.ok,
+            "thesis_figure": r.thesis_figure}
+
+
+def write(f: h5py.File, r: SwarmResult) -> None:
+    schema.coordinate(f, "time", r.time, "s", "time")
+    schema.index(f, "agent", r.n_agents, "agent (0-based index)")
+    schema.index(f, "node", r.n_nodes, "attractive node (0-based index)")
+    schema.labels(f, "axis")
+    a = f.create_group("agents")
+    schema.variable(a, "position", r.position, ("time", "agent", "axis"), "m", "position",
+                    compress=True)
+    schema.variable(a, "velocity", r.velocity, ("time", "agent", "axis"), "m/s", "velocity",
+                    compress=True)
+    schema.variable(a, "alive", r.alive, ("time", "agent"), "1", "in the swarm (1) or failed",
+                    compress=True)
+    if r.attitude is not None:
+        schema.labels(a, "angle")
+        schema.variable(a, "attitude", r.attitude, ("time", "agent", "angle"), "rad",
+                        "attitude", compress=True)
+    schema.variable(a, "diverged", r.diverged, ("agent",), "1", "flight diverged")
+    n = f.create_group("nodes")
+    schema.variable(n, "position", r.node_position, ("time", "node", "axis"), "m",
+                    "node position", compress=True)
+    schema.variable(n, "active", r.node_active, ("time", "node"), "1", "node active",
+                    compress=True)
+    if r.waypoints is not None:
+        schema.index(n, "waypoint", len(r.waypoints), "waypoint (in order)")
+        schema.variable(n, "waypoints", r.waypoints, ("waypoint", "axis"), "m", "waypoints")
+        schema.variable(n, "waypoint_reached_time", r.waypoint_reached_time, ("waypoint",),
+                        "s", "time the waypoint was reached (-1: never)")
+    e = f.create_group("events")
+    schema.index(e, "failure", len(r.failure_agent), "failure event")
+    schema.variable(e, "failure_agent", np.asarray(r.failure_agent, dtype=np.int64),
+                    ("failure",), "1", "failing agent (0-based index)")
+    schema.variable(e, "failure_time", np.asarray(r.failure_time, dtype=float), ("failure",),
+                    "s", "failure time")
+    m = f.create_group("metrics")
+    schema.write_attrs(m, r.metrics)
+    schema.write_attrs(m, {f"apf_{k}": v for k, v in r.apf.items()})
+    schema.variable(m, "min_distance", r.min_distance, ("time",), "m",
+                    "minimum distance between live agents")
+    schema.variable(m, "centroid_distance", r.centroid_distance, ("time",), "m",
+                    "distance of the swarm centroid from the nodes' centroid")
+    schema.variable(m, "final_node_distance", r.final_node_distance, ("node",), "m",
+                    "final distance of each node to its nearest live agent")
+    if r.checks:
+        x = f.create_group("expect")
+        schema.index(x, "check", len(r.checks), "expectation")
+        for name in ("name", "expected", "measured"):
+            schema.variable(x, name, np.array([getattr(c, name) for c in r.checks],
+                                              dtype=schema.STRING), ("check",), "1")
+        schema.variable(x, "ok", np.array([c.ok for c in r.checks]), ("check",), "1",
+                        "expectation met")
+
+
+def read(f: h5py.File, base: dict) -> SwarmResult:
+    a = f.attrs
+    ag, nd, ev, mt = f["agents"], f["nodes"], f["events"], f["metrics"]
+    attrs = schema.read_attrs(mt)
+    apf = {k.removeprefix("apf_"): v for k, v in attrs.items() if k.startswith("apf_")}
+    metrics = {k: v for k, v in attrs.items() if not k.startswith("apf_")}
+    checks = []
+    if "expect" in f:
+        x = f["expect"]
+        checks = [Check(n, e, m, bool(ok)) for n, e, m, ok in zip(
+            schema.strings(x["name"]), schema.strings(x["expected"]),
+            schema.strings(x["measured"]), x["ok"][...], strict=True)]
+    return SwarmResult(
+        **base, agent_model=str(a["agent_model"]), planar=bool(a["planar"]),
+        dt=float(a["dt"]), every=int(a["every"]), thesis_figure=str(a["thesis_figure"]),
+        time=f["time"][...], position=ag["position"][...], velocity=ag["velocity"][...],
+        alive=ag["alive"][...].astype(bool),
+        attitude=ag["attitude"][...] if "attitude" in ag else None,
+        diverged=ag["diverged"][...].astype(bool), node_position=nd["position"][...],
+        node_active=nd["active"][...].astype(bool),
+        waypoints=nd["waypoints"][...] if "waypoints" in nd else None,
+        waypoint_reached_time=nd["waypoint_reached_time"][...]
+        if "waypoint_reached_time" in nd else None,
+        failure_agent=ev["failure_agent"][...], failure_time=ev["failure_time"][...],
+        metrics=metrics, min_distance=mt["min_distance"][...],
+        centroid_distance=mt["centroid_distance"][...],
+        final_node_distance=mt["final_node_distance"][...], apf=apf, checks=checks)

@@ -1,0 +1,314 @@
+"""Result objects: everything a run produced, in memory, with its own views.
+
+``SimulateResult``, ``TuneResult`` and ``SwarmResult`` hold what their file holds
+(:mod:`quadswarm_cli.results` writes and reads them; nothing else touches
+HDF5). Each has
+
+* ``.save(path)``: the result file, written atomically;
+* ``.to_xarray()``: an :class:`xarray.DataTree` with named dimensions,
+  coordinates and units (exactly what ``xarray.open_datatree(path,
+  engine="h5netcdf")`` gives for the saved file);
+* ``.plot(out_dir=None)``: the figures of its kind as ``{name: Figure}``
+  (matplotlib figures built without pyplot, so a notebook's backend is left
+  alone); with ``out_dir`` they are also written there.
+
+Shapes follow the array conventions of the README: time first, then
+vehicles or agents, then components; channels ``[z, phi, theta, psi]``,
+gains in the order of :data:`~quadswarm_cli.flight.params.GAIN_NAMES`.
+"""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from quadswarm_cli.flight.params import CHANNELS, GAIN_NAMES
+
+if TYPE_CHECKING:
+    import xarray as xr
+    from matplotlib.figure import Figure
+
+
+@dataclass(frozen=True)
+class Cost:
+    """The cost of one gain set: ``total`` J, whether a flight ``diverged``, whether each
+    channel's step response ``settled`` (4,), and every term per channel, ``weighted``
+    (what J sums) and ``raw`` (the metric itself): ``{term: (4,)}``."""
+
+    total: float
+    diverged: bool
+    settled: np.ndarray
+    weighted: dict[str, np.ndarray]
+    raw: dict[str, np.ndarray]
+
+    @classmethod
+    def from_evaluation(cls, ev: Any, j: int = 0) -> Cost:
+        """Gain set ``j`` of a :class:`~quadswarm_cli.tuning.cost.Evaluation`."""
+        return cls(total=float(ev.total[j]), diverged=bool(ev.diverged[j]),
+                   settled=np.asarray(ev.settled[j], dtype=bool),
+                   weighted={t: np.asarray(v[j], dtype=float) for t, v in ev.weighted.items()},
+                   raw={t: np.asarray(v[j], dtype=float) for t, v in ev.terms.items()})
+
+    @property
+    def terms(self) -> tuple[str, ...]:
+        return tuple(self.weighted)
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain data: total, diverged, settled and the terms by channel name."""
+        def by_channel(v: np.ndarray) -> dict[str, float]:
+            return {ch: float(x) for ch, x in zip(CHANNELS, v, strict=True)}
+
+        return {"total": self.total, "diverged": self.diverged,
+                "settled": {ch: bool(s) for ch, s in zip(CHANNELS, self.settled, strict=True)},
+                "weighted": {t: by_channel(v) for t, v in self.weighted.items()},
+                "raw": {t: by_channel(v) for t, v in self.raw.items()}}
+
+
+@dataclass(frozen=True)
+class Response:
+    """One test flight of one gain set: ``time (T,)`` s, ``y (T, 4)`` the channels,
+    ``u (T, 4)`` the inputs ``[U1..U4]`` (held from each sample to the next),
+    ``y_d (T, 4)`` the command of each channel."""
+
+    time: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    y_d: np.ndarray
+
+
+def responses_of(ev: Any, j: int = 0) -> dict[str, Response]:
+    """``{test: Response}`` of gain set ``j`` of an evaluation flown with responses."""
+    return {test: Response(np.asarray(t), np.asarray(y[:, j]), np.asarray(u[:, j]),
+                           np.asarray(yd[:, 0]))
+            for test, (t, y, u, yd) in ev.responses.items()}
+
+
+@dataclass
+class Result:
+    """What every result holds: the normalised config it ran (YAML), the quadswarm
+    version, when it was made, its compute time, and further root attributes
+    (``attrs``, e.g. a sweep's ``worker_*`` stamps) kept through a round trip."""
+
+    kind: ClassVar[str] = ""
+    config_yaml: str
+    quadswarm_version: str
+    created: str
+    elapsed_s: float
+    attrs: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The config as plain data."""
+        import yaml
+
+        return yaml.safe_load(self.config_yaml) or {}
+
+    def save(self, path: str | Path) -> Path:
+        """Write the result file atomically (a temporary name, renamed when complete)."""
+        from quadswarm_cli.results import save
+
+        return save(self, Path(path))
+
+    def to_bytes(self) -> bytes:
+        """The result file's bytes, written in memory."""
+        from quadswarm_cli.results import write_into
+
+        buf = io.BytesIO()
+        write_into(self, buf)
+        return buf.getvalue()
+
+    def to_xarray(self) -> xr.DataTree:
+        """The saved file as an :class:`xarray.DataTree` (loaded into memory): named
+        dimensions, coordinates, ``units`` attributes. Needs the ``xarray`` extra
+        (``pip install 'quadswarm[xarray]'``)."""
+        from quadswarm_cli.results.xarray_view import open_tree
+
+        return open_tree(io.BytesIO(self.to_bytes()))
+
+    def plot(self, out_dir: str | Path | None = None, fmt: str = "png") -> dict[str, Figure]:
+        """The figures of this result, ``{name: Figure}``; written as
+        ``<out_dir>/<name>.<fmt>`` too when ``out_dir`` is given."""
+        from quadswarm_cli.report.plots import figures_of_result, save_figures
+
+        figs = dict(figures_of_result(self))
+        if out_dir is not None:
+            save_figures(figs, Path(out_dir), fmt=fmt)
+        return figs
+
+
+@dataclass
+class SimulateResult(Result):
+    """``kind: simulate``: one gain set flown through the step and sine tests.
+
+    ``gains (8,)``, ``cost`` (:class:`Cost`), ``responses {"step", "sine"}``
+    (:class:`Response`; in decoupled mode column i comes from the flight
+    commanding channel i).
+    """
+
+    kind: ClassVar[str] = "simulate"
+    gains: np.ndarray = field(default_factory=lambda: np.zeros(8))
+    cost: Cost | None = None
+    responses: dict[str, Response] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class History:
+    """Every generation of a tuning run, ``K`` rows (row 0: the initial population).
+
+    ``positions (K, N, P)`` every member's parameters, ``costs (K, N)`` their J,
+    ``best (K, P)`` and ``best_cost (K,)`` the best so far; ``weights (K, 3)``
+    ``[W, P, G]`` of (3.2) for PSO, else ``None``.
+    """
+
+    positions: np.ndarray
+    costs: np.ndarray
+    best: np.ndarray
+    best_cost: np.ndarray
+    weights: np.ndarray | None = None
+
+    @property
+    def generations(self) -> int:
+        return int(self.costs.shape[0])
+
+    def append(self, row: History) -> History:
+        """This history with ``row``'s generations after it."""
+        w = None if self.weights is None else np.concatenate([self.weights, row.weights])
+        return History(np.concatenate([self.positions, row.positions]),
+                       np.concatenate([self.costs, row.costs]),
+                       np.concatenate([self.best, row.best]),
+                       np.concatenate([self.best_cost, row.best_cost]), w)
+
+
+@dataclass(frozen=True)
+class ThesisComparison:
+    """The thesis's gain sets of the matching table flown under the run's own config:
+    ``gains (R, 8)``, ``cost (R,)``, and each run's ``particles``, ``steps`` and the
+    thesis's wall time ``hours`` (R,)."""
+
+    table: str
+    gains: np.ndarray
+    cost: np.ndarray
+    particles: np.ndarray
+    steps: np.ndarray
+    hours: np.ndarray
+
+    def cost_of(self, particles: int, steps: int) -> float | None:
+        for n, k, c in zip(self.particles, self.steps, self.cost, strict=True):
+            if (int(n), int(k)) == (particles, steps):
+                return float(c)
+        return None
+
+
+@dataclass
+class TuneResult(Result):
+    """``kind: tune``: a tuning run, finished or (``partial``) in progress.
+
+    ``best_gains (8,)`` and ``best_cost`` (:class:`Cost`) of the winner,
+    ``best_response`` its flights, ``history`` (:class:`History`), ``thesis``
+    (:class:`ThesisComparison`, when the run's setup matches a thesis table).
+    A partial result (a checkpoint) has no winner yet but ``checkpoint`` (the
+    optimizer's arrays) and ``rng_state``.
+    """
+
+    kind: ClassVar[str] = "tune"
+    seed: int = 0
+    optimizer: str = "pso"
+    history: History | None = None
+    best_gains: np.ndarray | None = None
+    best_cost: Cost | None = None
+    best_response: dict[str, Response] = field(default_factory=dict)
+    thesis: ThesisComparison | None = None
+    evaluations: int = 0
+    simulations: int = 0
+    sessions: int = 1
+    started: str = ""
+    finished: str | None = None
+    partial: bool = False
+    checkpoint: dict[str, np.ndarray] = field(default_factory=dict)
+    rng_state: dict[str, Any] | None = None
+    #: where this run was checkpointed (in memory only): ``save`` removes it once the
+    #: result file is written
+    checkpoint_path: Path | None = field(default=None, compare=False, repr=False)
+
+    @property
+    def gain_names(self) -> tuple[str, ...]:
+        return GAIN_NAMES
+
+    def save(self, path: str | Path) -> Path:
+        """Write the result file atomically; then remove this run's checkpoint, if any."""
+        written = super().save(path)
+        if (not self.partial and self.checkpoint_path is not None
+                and self.checkpoint_path.exists()
+                and self.checkpoint_path.resolve() != written.resolve()):
+            self.checkpoint_path.unlink()
+        return written
+
+
+@dataclass(frozen=True)
+class Check:
+    """One ``expect:`` line: what was expected, what was measured, met or not."""
+
+    name: str
+    expected: str
+    measured: str
+    ok: bool
+
+
+@dataclass
+class SwarmResult(Result):
+    """``kind: swarm``: an APF-SMC swarm run (recorded every ``every`` steps).
+
+    ``time (S,)``; ``position``, ``velocity (S, N, 3)``; ``alive (S, N)``;
+    ``attitude (S, N, 3)`` for quadcopter agents; ``diverged (N,)``;
+    ``node_position (S, M, 3)``, ``node_active (S, M)``; ``waypoints (W, 3)`` and
+    ``waypoint_reached_time (W,)`` (-1: not reached) for a waypoint run;
+    ``failure_agent``, ``failure_time`` (F,); ``metrics`` (scalars, what
+    ``expect:`` checks), ``min_distance``, ``centroid_distance (S,)``,
+    ``final_node_distance (M,)``; ``apf`` the potential's gains; ``checks``.
+    """
+
+    kind: ClassVar[str] = "swarm"
+    agent_model: str = "pointmass"
+    planar: bool = False
+    dt: float = 0.01
+    every: int = 1
+    thesis_figure: str = ""
+    time: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    position: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3)))
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3)))
+    alive: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
+    attitude: np.ndarray | None = None
+    diverged: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    node_position: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3)))
+    node_active: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
+    waypoints: np.ndarray | None = None
+    waypoint_reached_time: np.ndarray | None = None
+    failure_agent: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    failure_time: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    metrics: dict[str, float | int | bool] = field(default_factory=dict)
+    min_distance: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    centroid_distance: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    final_node_distance: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    apf: dict[str, float] = field(default_factory=dict)
+    checks: list[Check] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        """Every expectation met (true when there are none)."""
+        return all(c.ok for c in self.checks)
+
+    @property
+    def n_agents(self) -> int:
+        return int(self.position.shape[1])
+
+    @property
+    def n_nodes(self) -> int:
+        return int(self.node_position.shape[1])
+
+
+RESULT_TYPES: dict[str, type[Result]] = {
+    t.kind: t for t in (SimulateResult, TuneResult, SwarmResult)}
