@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-#: Table 3.1 coupled gain sets (N, kf) -> gains in MODEL.md order.
+#: Table 3.1 coupled gain sets (N, kf) -> gains in docs/model.md order.
 THESIS_COUPLED = {
     (10, 100): [142.19, 18.33, 11.17, 11.11, 3.14, 2.59, 2.50, 2.33],
     (100, 10): [116.03, 15.37, 7.17, 15.34, 3.61, 2.28, 2.04, 2.15],

@@ -1,4 +1,4 @@
-"""Tests of the PSO backend ``quadswarm_cli.tuning.pso`` (MODEL.md section 3)."""
+"""Tests of the PSO backend ``quadswarm_cli.tuning.pso`` (docs/model.md section 4)."""
 
 from __future__ import annotations
 

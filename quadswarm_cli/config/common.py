@@ -98,7 +98,7 @@ class CostConfig(Strict):
 
 
 class Gains(Strict):
-    """SMC gains (2.6), MODEL.md order."""
+    """SMC gains (2.6), in the gain order of docs/model.md."""
 
     k_z: float = Field(gt=0)
     k_phi: float = Field(gt=0)

@@ -56,7 +56,7 @@ class SimulateConfig(FlightExperiment):
 
 
 class PSOConfig(Strict):
-    """Particle swarm settings (MODEL.md section 3)."""
+    """Particle swarm settings (docs/model.md section 4)."""
 
     particles: int = Field(30, ge=2, le=100_000, description="N")
     steps: int = Field(100, ge=1, le=100_000, description="kf")
@@ -109,7 +109,7 @@ def cost_of(cfg: CostConfig) -> CostSettings:
 
 
 def bounds_of(cfg: Bounds) -> tuple[np.ndarray, np.ndarray]:
-    """``(lower (8,), upper (8,))`` in MODEL.md gain order."""
+    """``(lower (8,), upper (8,))`` in the gain order of docs/model.md."""
     return np.array(cfg.lower.as_tuple()), np.array(cfg.upper.as_tuple())
 
 

@@ -1,4 +1,4 @@
-"""``kind: swarm`` configs: APF-SMC multi-agent coordination (MODEL.md section 4)."""
+"""``kind: swarm`` configs: APF-SMC multi-agent coordination (docs/model.md sections 5-6)."""
 
 from __future__ import annotations
 
@@ -116,7 +116,7 @@ class NodesConfig(Strict):
 class APFConfig(Strict):
     """Potential (4.6) gains: Lemma 4.3.2 from ``de``, or explicit overrides.
 
-    Rules for the keys left null (thesis defaults, MODEL.md section 4):
+    Rules for the keys left null (thesis defaults, docs/model.md section 5):
     ``ka = M/4`` (0.25 when M = 0); ``dl = ds = 0.2 M/N`` when M > 0, and with
     no nodes ``dl = -0.2`` (a weak long-range cohesion, which the lemma needs
     when M = 0), ``ds = 0``. With one agent the lemma does not apply:

@@ -8,7 +8,7 @@ axis (``state[..., 6]``), so the same source runs
   :mod:`quadswarm_cli.flight.simulate`, which jit-compiles these functions).
 
 Outputs are written into caller-owned buffers so that the compiled time loop
-allocates nothing. Equation numbers are the thesis's; see MODEL.md.
+allocates nothing. Equation numbers are the thesis's; see docs/model.md.
 """
 
 from __future__ import annotations
@@ -61,7 +61,7 @@ def smc_inputs(state, ref, gains, Wr, phi_b, p, U):
         cc = gains[..., c + 4]
         s = cc * e + de  # sliding surface s = c e + e'
         U[..., c] = k * switching(s, phi_b) + cc * de + ref[..., c, 2]
-    # (2.6), with the fixes of MODEL.md
+    # (2.6), with the fixes of docs/model.md
     U[..., 0] = p.m / (np.cos(phi) * np.cos(theta)) * (U[..., 0] + p.g)
     U[..., 1] = (U[..., 1] + p.a2 * dtheta * Wr - p.a1 * dtheta * dpsi) / p.b1
     U[..., 2] = (U[..., 2] - p.a4 * dphi * Wr - p.a3 * dphi * dpsi) / p.b2

@@ -7,7 +7,7 @@ from typing import NamedTuple
 
 #: Channel order of every ``(..., 4)`` response array.
 CHANNELS: tuple[str, ...] = ("z", "phi", "theta", "psi")
-#: Gain order of every ``(..., 8)`` gain array (MODEL.md section 2).
+#: Gain order of every ``(..., 8)`` gain array (docs/model.md section 2).
 GAIN_NAMES: tuple[str, ...] = (
     "k_z", "k_phi", "k_theta", "k_psi", "c_z", "c_phi", "c_theta", "c_psi",
 )

@@ -1,4 +1,4 @@
-"""Test signals (MODEL.md section 3): unit steps and sines per channel.
+"""Test signals (docs/model.md section 3): unit steps and sines per channel.
 
 A *reference table* ``(G, T, 4, 3)`` holds, for each of G signal sets and
 every sample, the desired value, rate and acceleration of each channel

@@ -44,7 +44,7 @@ def raw_terms_table(ev: Evaluation, j: int = 0) -> Table:
 
 
 def gains_table(rows: Mapping[str, Sequence[float]], title: str = "Gains") -> Table:
-    """One row per named gain set, columns in MODEL.md gain order."""
+    """One row per named gain set, columns in the gain order of docs/model.md."""
     table = Table(title=title)
     table.add_column("")
     for name in GAIN_NAMES:

@@ -34,7 +34,7 @@ TIME_LABEL = "time [s]"
 CHANNEL_LABELS = ("z [m]", r"$\phi$ [rad]", r"$\theta$ [rad]", r"$\psi$ [rad]")
 #: Inputs ``[U1, U2, U3, U4]``.
 INPUT_LABELS = (r"$U_1$ [N]", r"$U_2$ [N m]", r"$U_3$ [N m]", r"$U_4$ [N m]")
-#: Gains in MODEL.md order, with units.
+#: Gains in the order of docs/model.md, with units.
 GAIN_LABELS = {
     "k_z": r"$k_z$ [m/s$^2$]",
     "k_phi": r"$k_\phi$ [rad/s$^2$]",
@@ -181,7 +181,7 @@ def gain_history(positions: np.ndarray, lower: Sequence[float], upper: Sequence[
     Parameters
     ----------
     positions : (K, N, G) array
-        Gains of particle ``j`` at step ``k`` (G = 8, MODEL.md order).
+        Gains of particle ``j`` at step ``k`` (G = 8, docs/model.md order).
     lower, upper : (G,) sequences
         The search box; drawn as horizontal lines (``axhline``).
     names : (G,) gain names (``k_z`` ... ``c_psi``), for the axis labels.

@@ -1,4 +1,4 @@
-"""The thesis's published results (MODEL.md section 3), to set beside ours.
+"""The thesis's published results (docs/reproduction.md), to set beside ours.
 
 Data only: these numbers are never used to compute a result, only printed
 next to one (and flown as reference gain sets under the user's own cost).
@@ -14,7 +14,7 @@ class ThesisRun:
     table: str  # "3.1", "3.2", "3.3"
     particles: int
     steps: int
-    gains: tuple[float, ...]  # MODEL.md order
+    gains: tuple[float, ...]  # docs/model.md order
     hours: float  # the thesis's wall time
 
 

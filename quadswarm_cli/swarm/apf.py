@@ -1,6 +1,6 @@
 """Artificial potential field (APF) of the swarm: gains, potential and gradient.
 
-Implements MODEL.md section 4 (thesis ch. 4): the potential (4.6) felt by
+Implements docs/model.md section 5 (thesis ch. 4): the potential (4.6) felt by
 agent ``i``, the attractive and repulsive force magnitudes (4.7) and (4.8),
 the gradient ``grad_{x_i} V_i`` that drives the APF-SMC law (4.83), and the
 gains of Lemma 4.3.2 that place the equilibrium spacing at a requested ``de``.

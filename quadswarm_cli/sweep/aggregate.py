@@ -29,7 +29,7 @@ class SummaryRow:
     """One configuration (overrides without the seed) of a sweep.
 
     ``mean`` and ``std`` map each metric (for tune: the eight gains in
-    MODEL.md order, ``best_cost``; for every kind: ``elapsed_s``, the wall
+    docs/model.md order, ``best_cost``; for every kind: ``elapsed_s``, the wall
     time of a run in s) to its mean and sample standard deviation (ddof = 1;
     NaN with one seed) over the finished seeds.
     """

@@ -3,7 +3,7 @@
 Shapes: a response is ``y (T, B, 4)`` and ``u (T, B, 4)``, channels
 ``[z, phi, theta, psi]``; metrics come out as ``(B, 4)``.
 
-Definitions (MODEL.md section 3; choices where the thesis is silent):
+Definitions (docs/model.md section 3; choices where the thesis is silent):
 
 * *steady state*: the first sample after which ``|y'|`` (forward difference)
   stays below ``steady_rate`` for the rest of the run; a response is *settled*

@@ -1,4 +1,4 @@
-"""Particle swarm optimisation backend (MODEL.md section 3, thesis ch. 3).
+"""Particle swarm optimisation backend (docs/model.md section 4, thesis ch. 3).
 
 A pure numpy backend: no I/O, no printing, no configuration parsing. The caller
 supplies the objective, the search box, the swarm size, the number of steps and
@@ -10,7 +10,7 @@ be resumed from a checkpoint of :meth:`PSOState.to_arrays` plus
 Array convention
 ----------------
 ``N`` particles, ``D`` search dimensions (for gain tuning ``D = 8``, the gains
-in the order of MODEL.md). Positions and velocities are ``(N, D)``, per-particle
+in the order of docs/model.md). Positions and velocities are ``(N, D)``, per-particle
 costs ``(N,)``, bounds and the global best ``(D,)``. Lower cost is better.
 
 Objective contract
