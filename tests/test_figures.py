@@ -432,7 +432,7 @@ def test_swarm_3d_failure_run(swarms, tmp_path):
             np.testing.assert_array_equal(ax.lines[i].get_ydata(), pos[:, i, c])
             np.testing.assert_array_equal(ax.lines[i].get_xdata(), time)
         assert _is_axvline(ax.lines[n], 30.0)
-    assert "failure of agent 1" in ax.lines[n].get_label()
+    assert "failure of Agent 2" in ax.lines[n].get_label()
 
     (ax,) = figs["min_distance"].axes
     line, de, radius, minimum = ax.lines

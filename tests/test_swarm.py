@@ -23,7 +23,7 @@ SCENARIOS = ["formation", "tracking", "failure", "lawnmower", "large_swarm", "la
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_shipped_scenario_meets_its_expectations(name, tmp_path):
     cfg = load(CONFIGS / f"{name}.yaml")
-    assert any(v is not None for v in cfg.expect.model_dump().values()), "no expect: block"
+    assert any(v not in (None, []) for v in cfg.expect.model_dump().values()), "no expect:"
     out = run_swarm(cfg, normalized_yaml(cfg), tmp_path / f"{name}.h5")
     failed = [f"{c.name}: expected {c.expected}, measured {c.measured}"
               for c in out.checks if not c.ok]
@@ -49,6 +49,78 @@ def test_failure_sends_the_agent_out_and_the_others_retake_the_node(tmp_path):
     survivors = [j for j in range(4) if j != i]
     d = np.linalg.norm(r.position[-1, survivors] - nodes[k], axis=1)
     assert d.min() < cfg.metrics.occupancy_radius
+    # the thesis's account: Agent 1 (index 0) fails; Agent 3 takes its node, Agent 2
+    # stays, Agent 4 finds a new equilibrium
+    assert i == 0 and k == 0
+    roles = {c.name: c.ok for c in out.checks if c.name.startswith("Agent")}
+    assert roles == {"Agent 3 takes node 1": True, "Agent 2 stays": True,
+                     "Agent 4 re-settles": True}
+    assert np.linalg.norm(r.position[-1, 2] - nodes[0]) < cfg.metrics.occupancy_radius
+
+
+def _roles(pos, vel, alive=None, **kw):
+    from quadswarm_cli.swarm.metrics import role_checks
+
+    time = np.arange(pos.shape[0], dtype=float)
+    nodes = np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 0.0]])
+    return [(c.name, c.ok, c.measured) for c in role_checks(
+        time, pos, vel, alive, nodes, occupancy_radius=0.5, settle_speed=0.05, **kw)]
+
+
+def test_role_checks_name_who_took_the_node_who_stayed_who_moved():
+    # 3 agents, frames t = 0..3: index 0 walks from (5, 0, 0) onto node 0, index 1
+    # sits at node 1 (wobbling 0.2 m), index 2 dies at t = 2
+    pos = np.zeros((4, 3, 3))
+    pos[:, 0, 0] = [5.0, 3.0, 1.0, 0.1]
+    pos[:, 1] = [10.0, 0.0, 0.0]
+    pos[1, 1, 1] = 0.2
+    pos[:, 2] = [0.0, 0.3, 0.0]  # nearer node 0 than index 0, but dead at the end
+    vel = np.zeros_like(pos)
+    alive = np.ones((4, 3), dtype=bool)
+    alive[2:, 2] = False
+    got = _roles(pos, vel, alive, taken=((0, 0), (0, 2), (1, 1)),
+                 stays=((1, 0.0, 0.25), (1, 0.0, 0.15), (2, 0.0, 1.0), (0, 3.0, 0.01)),
+                 resettles=((0, 0.0, 4.0), (0, 0.0, 5.0), (1, 0.0, 0.1)))
+    names = [g[0] for g in got]
+    assert names == ["Agent 1 takes node 1", "Agent 3 takes node 1", "Agent 2 takes node 2",
+                     "Agent 2 stays", "Agent 2 stays", "Agent 3 stays", "Agent 1 stays",
+                     "Agent 1 re-settles", "Agent 1 re-settles", "Agent 2 re-settles"]
+    ok = {i: g[1] for i, g in enumerate(got)}
+    assert ok[0] and "Agent 1 at 0.1 m" == got[0][2]  # nearest live agent, within 0.5 m
+    assert not ok[1]  # index 2 is nearer but dead: it holds nothing
+    assert ok[2]
+    assert ok[3] and "0.2" in got[3][2]  # wobble 0.2 <= 0.25
+    assert not ok[4]  # wobble 0.2 > 0.15
+    assert not ok[5] and "left the swarm" in got[5][2]
+    assert ok[6]  # from t = 3 on index 0 does not move
+    # index 0 moved 4.9 m and is 0.1 m from node 0: it holds a node, so it did not
+    # "re-settle in the swarm", whatever the distance asked
+    assert not ok[7] and not ok[8]
+    assert not ok[9]  # index 1 never moved
+
+
+def test_role_check_resettled_agent_ends_at_rest_away_from_nodes():
+    pos = np.zeros((3, 2, 3))
+    pos[:, 0, 0] = [0.0, 2.0, 4.0]  # index 0 leaves node 0 and rests at x = 4
+    pos[:, 1, 0] = 10.0
+    vel = np.zeros_like(pos)
+    assert _roles(pos, vel, resettles=((0, 0.0, 3.0),))[0][1]
+    vel[-1, 0, 0] = 0.06  # still moving faster than settle_speed
+    assert not _roles(pos, vel, resettles=((0, 0.0, 3.0),))[0][1]
+    vel[-1, 0, 0] = 0.0
+    assert not _roles(pos, vel, resettles=((0, 1.0, 3.0),))[0][1]  # from t = 1: 2 m only
+
+
+def test_figure_legends_number_agents_from_one():
+    from quadswarm_cli.report import figures
+
+    pos = np.zeros((3, 2, 3))
+    pos[:, 1, 0] = 5.0
+    fig = figures.positions_vs_time(np.arange(3.0), pos, failure_time=[1.0],
+                                    failure_agent=[0], agent_ids=[0, 1])
+    labels = [ln.get_label() for ln in fig.axes[0].lines]
+    assert labels[:2] == ["Agent 1", "Agent 2"]
+    assert "failure of Agent 1" in labels[2]
 
 
 def test_file_layout_and_same_config_same_file(tmp_path):
@@ -114,7 +186,17 @@ BAD = [
     ("no agents", ["agents.positions=[]"], "N must be >= 1"),
     ("count mismatch", ["agents.count=3"], "agents.count is 3"),
     ("coincident", ["agents.positions=[[1,1,0],[1,1,0],[2,2,0],[3,3,0]]"], "same point"),
-    ("failure agent", ["events.failures=[{agent: 7, time: 1}]"], "agent 7"),
+    ("failure agent", ["events.failures=[{agent: 7, time: 1}]"], "agent index 7"),
+    ("coincident numbered", ["agents.positions=[[1,1,0],[2,2,0],[1,1,0],[3,3,0]]"],
+     "Agents 1 and 3 (indices 0, 2)"),
+    ("role node", ["expect.node_taken_by=[{node: 4, agent: 0}]"],
+     "expect.node_taken_by.0.node: index 4 names no node"),
+    ("role agent", ["expect.agent_stays=[{agent: 4, within: 1}]"],
+     "expect.agent_stays.0.agent: index 4 names no agent; agent indices are 0-based, 0 .. 3 "
+     "(Agent 1 .. Agent 4)"),
+    ("role after", ["expect.agent_resettles=[{agent: 0, after: 99, moves_more_than: 1}]"],
+     "past simulation.t_f"),
+    ("role key", ["expect.agent_stays=[{agent: 0, within: 1, radius: 2}]"], "radius"),
     ("bad K", ["control.K=[1,2]"], "control.K"),
 ]
 

@@ -167,7 +167,7 @@ class QuadAgentConfig(Strict):
 
 
 class Failure(Strict):
-    """Agent ``agent`` (0-based) fails at ``time``: it leaves the swarm."""
+    """Agent index ``agent`` (0-based: Agent ``agent + 1``) fails at ``time``: it leaves."""
 
     agent: int = Field(ge=0)
     time: float = Field(ge=0, description="s")
@@ -195,6 +195,32 @@ class MetricsConfig(Strict):
     settle_speed: float = Field(0.05, gt=0, description="all speeds below this: settled, m/s")
 
 
+class NodeTakenBy(Strict):
+    """At the end, agent ``agent`` is the live agent nearest to node ``node``, within
+    ``metrics.occupancy_radius``. Both 0-based indices (Agent ``agent + 1``)."""
+
+    node: int = Field(ge=0, description="node index, 0-based")
+    agent: int = Field(ge=0, description="agent index, 0-based")
+
+
+class AgentStays(Strict):
+    """From ``after`` on, the agent stays alive and within ``within`` of where it was."""
+
+    agent: int = Field(ge=0, description="agent index, 0-based")
+    after: float = Field(0.0, ge=0, description="s")
+    within: float = Field(gt=0, description="m")
+
+
+class AgentResettles(Strict):
+    """The agent ends more than ``moves_more_than`` from where it was at ``after``, at
+    no node (farther than ``metrics.occupancy_radius``), slower than
+    ``metrics.settle_speed``: a new equilibrium in the swarm."""
+
+    agent: int = Field(ge=0, description="agent index, 0-based")
+    after: float = Field(0.0, ge=0, description="s")
+    moves_more_than: float = Field(gt=0, description="m")
+
+
 class ExpectConfig(Strict):
     """Checked at the end of the run; any failure makes the command exit 1."""
 
@@ -207,6 +233,37 @@ class ExpectConfig(Strict):
     final_nn_median_gt: float | None = Field(
         None, gt=0, description="median nearest-neighbour distance at the end > this, m")
     max_centroid_distance: float | None = Field(None, gt=0, description="at the end, m")
+    node_taken_by: list[NodeTakenBy] = []
+    agent_stays: list[AgentStays] = []
+    agent_resettles: list[AgentResettles] = []
+
+    def check_indices(self, n: int, m: int, t_f: float) -> None:
+        """Agents, nodes and times named by the role checks exist (ValueError if not)."""
+        for key, items in (("node_taken_by", self.node_taken_by),
+                           ("agent_stays", self.agent_stays),
+                           ("agent_resettles", self.agent_resettles)):
+            for j, item in enumerate(items):
+                if item.agent >= n:
+                    raise ValueError(f"expect.{key}.{j}.agent: index {item.agent} names no "
+                                     f"agent; agent indices are 0-based, 0 .. {n - 1} "
+                                     f"(Agent 1 .. Agent {n})")
+                node = getattr(item, "node", None)
+                if node is not None and node >= m:
+                    raise ValueError(f"expect.{key}.{j}.node: index {node} names no node; "
+                                     f"node indices are 0-based, allowed 0 .. {m - 1}")
+                after = getattr(item, "after", 0.0)
+                if after > t_f:
+                    raise ValueError(f"expect.{key}.{j}.after: {after} is past "
+                                     f"simulation.t_f ({t_f})")
+
+    def role_args(self) -> dict[str, tuple]:
+        """The role checks as plain tuples for :func:`quadswarm_cli.swarm.metrics.role_checks`."""
+        return {
+            "taken": tuple((e.node, e.agent) for e in self.node_taken_by),
+            "stays": tuple((e.agent, e.after, e.within) for e in self.agent_stays),
+            "resettles": tuple((e.agent, e.after, e.moves_more_than)
+                               for e in self.agent_resettles),
+        }
 
 
 class SwarmOutputConfig(Strict):
@@ -239,7 +296,8 @@ class SwarmConfig(Strict):
         n, m = self.agents.n, self.nodes.count
         for f in self.events.failures:
             if f.agent >= n:
-                raise ValueError(f"events.failures: agent {f.agent} does not exist (N = {n})")
+                raise ValueError(f"events.failures: agent index {f.agent} names no agent; agent "
+                                 f"indices are 0-based, 0 .. {n - 1} (Agent 1 .. Agent {n})")
         if isinstance(self.assignment, list):
             if len(self.assignment) != n:
                 raise ValueError(f"assignment has {len(self.assignment)} entries, N = {n}")
@@ -248,6 +306,7 @@ class SwarmConfig(Strict):
                 raise ValueError(f"assignment names nodes {bad}; allowed -1 .. {m - 1}")
         if self.assignment is not None and m == 0:
             raise ValueError("assignment needs at least one node")
+        self.expect.check_indices(n, m, self.simulation.t_f)
         x0 = initial_positions(self.agents)
         if n > 1 and not self.agents.allow_coincident:
             from scipy.spatial import cKDTree
@@ -255,7 +314,8 @@ class SwarmConfig(Strict):
             pairs = cKDTree(x0).query_pairs(1e-9, output_type="ndarray")
             if len(pairs):
                 i, j = pairs[0]
-                raise ValueError(f"agents {i} and {j} start at the same point {x0[i].tolist()}; "
+                raise ValueError(f"Agents {i + 1} and {j + 1} (indices {i}, {j}) start at the same "
+                                 f"point {x0[i].tolist()}; "
                                  "set agents.allow_coincident: true to allow it")
         try:
             apf_gains(self)  # every Lemma 4.3.2 constraint, checked here

@@ -110,9 +110,10 @@ def _agent_style(n: int) -> dict[str, Any]:
 
 
 def _agent_label(i: int, ids: Sequence[int] | None, n: int, many: str = "agents") -> str:
-    """``agent 3`` for a small swarm; one legend entry (``many``) for a large one."""
+    """``Agent 3`` (index 2: agents are numbered from 1 as in the thesis) for a small
+    swarm; one legend entry (``many``) for a large one."""
     if n <= FEW_AGENTS:
-        return f"agent {ids[i] if ids is not None else i}"
+        return f"Agent {(ids[i] if ids is not None else i) + 1}"
     return f"{many} ({n} drawn)" if i == 0 else "_nolegend_"
 
 
@@ -425,7 +426,8 @@ def trajectories(position: np.ndarray, node_position: np.ndarray | None = None,
     failure_position : (F, 3) array, optional
         Where agents failed, marked with a red triangle.
     agent_ids : (n,) ints, optional
-        Agent numbers, for the legend of a small swarm.
+        Agent indices (0-based, as in the file), for the legend of a small swarm:
+        index i is labelled "Agent i+1".
 
     Lines: ``n`` agent lines first, then the moving nodes' paths.
     Collections: start, end, then (if any) failures, then the nodes.
@@ -478,7 +480,7 @@ def positions_vs_time(time: np.ndarray, position: np.ndarray, *,
         for i in range(n):
             ax.plot(time, position[:, i, c], label=_agent_label(i, agent_ids, n), **style)
         for e, t_fail in enumerate(failure_time):
-            who = f" of agent {int(failure_agent[e])}" if e < len(failure_agent) else ""
+            who = f" of Agent {int(failure_agent[e]) + 1}" if e < len(failure_agent) else ""
             label = (f"failure{who} at t = {float(t_fail):.3g} s"
                      if len(failure_time) <= 5 or e == 0 else "_nolegend_")
             ax.axvline(float(t_fail), color="tab:red", ls=":", lw=1.6, label=label)

@@ -15,7 +15,7 @@ from quadswarm_cli.config.swarm import SwarmConfig, apf_gains, initial_positions
 from quadswarm_cli.errors import ResultFileError
 from quadswarm_cli.results.hdf5 import atomic_h5, open_result, write_header
 from quadswarm_cli.swarm.expressions import compile_expression
-from quadswarm_cli.swarm.metrics import SwarmMetrics, swarm_metrics
+from quadswarm_cli.swarm.metrics import SwarmMetrics, role_checks, swarm_metrics
 from quadswarm_cli.swarm.simulate import NodePlan, SwarmResult, SwarmSetup, simulate_swarm
 
 #: Table 3.1, N = 30, kf = 100: quadcopter agents' SMC gains unless configured.
@@ -191,6 +191,10 @@ def run_swarm(cfg: SwarmConfig, config_yaml: str, out: Path,
                         node_mask=res.node_active)
     summary = summarize(cfg, res, met)
     checks = check_expectations(cfg, summary)
+    checks += [Check(c.name, c.expected, c.measured, c.ok) for c in role_checks(
+        res.time, res.position, res.velocity, res.alive, res.nodes, res.node_active,
+        occupancy_radius=mc.occupancy_radius, settle_speed=mc.settle_speed,
+        **cfg.expect.role_args())]
     elapsed = time.perf_counter() - t0
     with atomic_h5(out) as f:
         write_header(f, "swarm", config_yaml, elapsed_s=elapsed, agent_model=setup.model,

@@ -21,13 +21,17 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 __all__ = [
+    "RoleCheck",
     "SwarmMetrics",
     "centroid_offset",
     "closest_approach",
     "collision_events",
+    "excursion",
     "min_pairwise_distance",
     "node_distances",
+    "node_holders",
     "nodes_occupied",
+    "role_checks",
     "settle_time",
     "swarm_metrics",
 ]
@@ -214,14 +218,29 @@ def node_distances(
     return out
 
 
-def _final_node_distances(pos, alive, nodes, node_mask) -> np.ndarray:
+def _last_frame(pos, alive, nodes, node_mask):
+    """``pos (N, 3)``, ``alive (N,)``, ``nodes (M, 3)``, ``mask (M,)`` of the final frame."""
     pos = _pos(pos)
     t, n, _ = pos.shape
     if t == 0:
         raise ValueError("pos has no frames")
     alive = _alive(alive, t, n)
     nodes, mask = _nodes(nodes, node_mask, t)
-    return node_distances(pos[-1:], alive[-1:], nodes[-1:], mask[-1:])[0]
+    return pos[-1], alive[-1], nodes[-1], mask[-1]
+
+
+def _final_node_distances(pos, alive, nodes, node_mask) -> np.ndarray:
+    p, a, nd, mk = _last_frame(pos, alive, nodes, node_mask)
+    return node_distances(p[None], a[None], nd[None], mk[None])[0]
+
+
+def _final_agent_node_distances(pos, alive, nodes, node_mask) -> np.ndarray:
+    """(N, M) distances in the final frame; ``inf`` for dead agents and inactive nodes."""
+    p, a, nd, mk = _last_frame(pos, alive, nodes, node_mask)
+    d = np.linalg.norm(p[:, None, :] - nd[None, :, :], axis=-1)
+    d[~a] = np.inf
+    d[:, ~mk] = np.inf
+    return d
 
 
 def nodes_occupied(
@@ -362,3 +381,146 @@ def swarm_metrics(
         settle_time=settle_time(time, vel, alive, speed_threshold),
         centroid_offset=centroid_offset(pos, alive, nodes, node_mask),
     )
+
+
+# ----------------------------------------------------------------------------- agent roles
+# Which agent does what (the thesis's account of Fig 4.7). Agents and nodes are
+# 0-based indices here, as in configs; every text meant for a person calls
+# index i "Agent i+1" and node k "node k+1".
+
+
+def node_holders(
+    pos: np.ndarray,
+    alive: np.ndarray | None,
+    nodes: np.ndarray,
+    node_mask: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The nearest live agent to each node in the final frame, and its distance.
+
+    Returns
+    -------
+    holder : (M,) int
+        Agent index, ``-1`` for an inactive node or when nobody is alive.
+    distance : (M,) m
+        ``inf`` where ``holder`` is -1.
+    """
+    d = _final_agent_node_distances(pos, alive, nodes, node_mask)  # (N, M)
+    n, m = d.shape
+    holder = np.full(m, -1, dtype=np.int64)
+    dist = np.full(m, np.inf)
+    if n:
+        best = np.argmin(d, axis=0)
+        dist_best = d[best, np.arange(m)]
+        ok = np.isfinite(dist_best)
+        holder[ok] = best[ok]
+        dist[ok] = dist_best[ok]
+    return holder, dist
+
+
+def _frame_at(time: np.ndarray, after: float) -> int:
+    """Index of the first recorded frame at or after ``after`` s (the last frame if none)."""
+    time = np.asarray(time, dtype=float)
+    return min(int(np.searchsorted(time, after - 1e-9)), time.size - 1)
+
+
+def excursion(time: np.ndarray, pos: np.ndarray, agent: int, after: float) -> tuple[float, float]:
+    """How far ``agent`` gets from where it was at ``after`` (s), over the rest of the run.
+
+    The reference frame is the first recorded frame at or after ``after``.
+
+    Returns
+    -------
+    (largest distance m, final distance m), both from the reference position.
+    """
+    pos = _pos(pos)
+    k0 = _frame_at(time, after)
+    d = np.linalg.norm(pos[k0:, agent] - pos[k0, agent], axis=-1)
+    return float(d.max()), float(d[-1])
+
+
+@dataclass(frozen=True)
+class RoleCheck:
+    """One expectation about an agent's role: what was asked, what was seen, met or not."""
+
+    name: str
+    expected: str
+    measured: str
+    ok: bool
+
+
+def _xyz(p: np.ndarray) -> str:
+    return "(" + ", ".join(f"{float(c):g}" for c in p) + ")"
+
+
+def role_checks(
+    time: np.ndarray,
+    pos: np.ndarray,
+    vel: np.ndarray,
+    alive: np.ndarray | None,
+    nodes: np.ndarray,
+    node_mask: np.ndarray | None = None,
+    *,
+    taken: tuple[tuple[int, int], ...] = (),
+    stays: tuple[tuple[int, float, float], ...] = (),
+    resettles: tuple[tuple[int, float, float], ...] = (),
+    occupancy_radius: float,
+    settle_speed: float,
+) -> list[RoleCheck]:
+    """Check which agent takes which node, which stays, which moves to a new rest.
+
+    Parameters
+    ----------
+    time, pos, vel, alive, nodes, node_mask
+        As in the module doc.
+    taken : ``(node, agent)`` pairs
+        At the end, ``agent`` is the live agent nearest to the active node
+        ``node``, within ``occupancy_radius``.
+    stays : ``(agent, after, within)``
+        From ``after`` (s) to the end, ``agent`` stays alive and never gets
+        farther than ``within`` (m) from where it was at ``after``.
+    resettles : ``(agent, after, moves_more_than)``
+        ``agent`` is alive at the end, ends more than ``moves_more_than`` (m)
+        from where it was at ``after``, holds no node (every active node
+        farther than ``occupancy_radius``) and moves slower than
+        ``settle_speed`` (m/s): a new equilibrium in the swarm.
+
+    Returns
+    -------
+    list of RoleCheck, in the order taken, stays, resettles.
+    """
+    pos = _pos(pos)
+    vel = _pos(vel)
+    t, n, _ = pos.shape
+    alive = _alive(alive, t, n)
+    nodes_t, mask = _nodes(nodes, node_mask, t)
+    out: list[RoleCheck] = []
+    holder, hdist = node_holders(pos, alive, nodes_t, mask)
+    for node, agent in taken:
+        where = _xyz(nodes_t[-1, node])
+        who = "nobody" if holder[node] < 0 else f"Agent {holder[node] + 1} at {hdist[node]:.3g} m"
+        out.append(RoleCheck(
+            f"Agent {agent + 1} takes node {node + 1}",
+            f"nearest live agent to node {node + 1} {where}, within {occupancy_radius:g} m",
+            who, bool(holder[node] == agent and hdist[node] <= occupancy_radius)))
+    for agent, after, within in stays:
+        far, _ = excursion(time, pos, agent, after)
+        lived = bool(alive[_frame_at(time, after):, agent].all())
+        out.append(RoleCheck(
+            f"Agent {agent + 1} stays",
+            f"alive, within {within:g} m of its position at t = {after:g} s",
+            f"moved at most {far:.3g} m" + ("" if lived else ", left the swarm"),
+            lived and far <= within))
+    d_nodes = _final_agent_node_distances(pos, alive, nodes_t, mask)
+    for agent, after, moves in resettles:
+        _, final = excursion(time, pos, agent, after)
+        nearest = float(d_nodes[agent].min()) if d_nodes.shape[1] else float("inf")
+        speed = float(np.linalg.norm(vel[-1, agent]))
+        lived = bool(alive[-1, agent])
+        out.append(RoleCheck(
+            f"Agent {agent + 1} re-settles",
+            f"ends > {moves:g} m from its position at t = {after:g} s, farther than "
+            f"{occupancy_radius:g} m from every node, slower than {settle_speed:g} m/s",
+            f"moved {final:.3g} m, nearest node {nearest:.3g} m, speed {speed:.3g} m/s"
+            + ("" if lived else ", left the swarm"),
+            lived and final > moves and nearest > occupancy_radius and speed < settle_speed))
+    return out
