@@ -8,7 +8,7 @@ SWARM_CONFIGS  := formation tracking failure lawnmower large_swarm large_swarm_d
 	limited_comm inline inline_assigned
 THESIS_CONFIGS := $(sort $(wildcard configs/pso_*x*.yaml))
 
-.PHONY: install test lint nbclean bench tune reproduce swarms figures sweep clean
+.PHONY: install test lint nbclean bench tune reproduce repro-docs swarms figures sweep clean
 
 install: $(STAMP)
 
@@ -42,6 +42,17 @@ tune: install
 reproduce: install
 	@set -e; for cfg in $(THESIS_CONFIGS); do $(BIN)/quadswarm tune $$cfg --fresh; done
 	$(BIN)/quadswarm tables results
+
+# Every command of docs/reproduction.md (the lines of its ```sh blocks), in order;
+# a line ending in `# exits 1` must exit 1 (an expect: that fails on purpose).
+repro-docs: install
+	@sed -n '/^ *```sh$$/,/^ *```$$/p' docs/reproduction.md | grep -E '^ *(quadswarm|make) ' | \
+	while read -r line; do \
+	  want=0; case "$$line" in *'# exits 1') want=1;; esac; \
+	  echo "+ $$line"; \
+	  case "$$line" in make*) eval "$(MAKE) $${line#make }" </dev/null;; *) eval "$(BIN)/$$line" </dev/null;; esac; \
+	  rc=$$?; test $$rc -eq $$want || { echo "exit code $$rc, expected $$want: $$line"; exit 1; }; \
+	done
 
 # Many runs over Dask (one worker process per core), resumable; SWEEP=... to choose.
 SWEEP ?= configs/sweeps/thesis.yaml

@@ -67,3 +67,63 @@ def test_relative_links_resolve(md):
     local = [t for t in targets if "://" not in t and not t.startswith("mailto:")]
     missing = [t for t in local if not (md.parent / t).exists()]
     assert not missing, missing
+
+
+# ----------------------------------------------------------------------------- reproduction.md
+
+
+def reproduction_commands() -> list[list[str]]:
+    """The command lines of docs/reproduction.md's ```sh blocks (as `make repro-docs` runs them)."""
+    import shlex
+
+    text = (DOCS / "reproduction.md").read_text()
+    blocks = re.findall(r"^ *```sh\n(.*?)^ *```$", text, flags=re.M | re.S)
+    lines = [ln.strip() for block in blocks for ln in block.splitlines()
+             if ln.strip().startswith(("quadswarm ", "make "))]
+    return [shlex.split(ln, comments=True) for ln in lines]
+
+
+def _sets(args: list[str]) -> list[str]:
+    return [args[i + 1] for i, a in enumerate(args) if a == "--set"]
+
+
+def test_every_reproduction_command_names_a_valid_config_or_an_earlier_result():
+    from quadswarm_cli.config.loader import load
+
+    commands = reproduction_commands()
+    assert len(commands) >= 20
+    makefile = (ROOT / "Makefile").read_text()
+    written: set[str] = {f"results/{p.stem}.h5" for p in (ROOT / "configs").glob("pso_*.yaml")}
+    for args in commands:
+        if args[0] == "make":
+            assert re.search(rf"^{re.escape(args[1])}:", makefile, flags=re.M), args
+            continue
+        cmd = args[1]
+        if cmd in ("swarm", "tune", "simulate", "plot-apf", "validate"):
+            cfg = load(ROOT / args[2], _sets(args))  # raises on a bad file, key or value
+            out = args[args.index("--out") + 1] if "--out" in args else \
+                (cfg.output.path if getattr(cfg, "output", None) and cfg.output.path
+                 else f"results/{Path(args[2]).stem}.h5")
+            written.add(out)
+        elif cmd == "plot":
+            assert args[2] in written, f"{args[2]} is not written by an earlier command"
+        else:
+            raise AssertionError(f"unexpected command in reproduction.md: {args}")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("name", "sets", "occupied", "min_sep"), [
+    ("formation_pointmass", [], 0, 0.009),
+    ("formation", [], 0, 0.276),
+    ("formation_pointmass", ["apf.cs=3"], 4, 2.271),
+])
+def test_thesis_parameter_runs_do_what_reproduction_md_says(name, sets, occupied, min_sep,
+                                                            tmp_path):
+    """docs/reproduction.md, "The thesis's swarm parameters": the measured outcomes."""
+    from quadswarm_cli.config.loader import load, normalized_yaml
+    from quadswarm_cli.runners.swarm import run_swarm
+
+    cfg = load(ROOT / "configs" / "thesis_params" / f"{name}.yaml", sets)
+    out = run_swarm(cfg, normalized_yaml(cfg), tmp_path / "run.h5")
+    assert out.summary["nodes_occupied"] == occupied
+    assert round(out.summary["min_separation"], 3) == min_sep
