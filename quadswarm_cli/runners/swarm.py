@@ -15,7 +15,7 @@ from quadswarm_cli.config.swarm import SwarmConfig, apf_gains, initial_positions
 from quadswarm_cli.errors import ResultFileError
 from quadswarm_cli.results import Check, SwarmResult, TuneResult, new_result_fields, open_result
 from quadswarm_cli.swarm.expressions import compile_expression
-from quadswarm_cli.swarm.metrics import SwarmMetrics, swarm_metrics
+from quadswarm_cli.swarm.metrics import SwarmMetrics, role_checks, swarm_metrics
 from quadswarm_cli.swarm.simulate import NodePlan, SwarmSetup, simulate_swarm
 from quadswarm_cli.swarm.simulate import SwarmResult as SwarmTrajectory
 from quadswarm_cli.tuning.thesis import FINAL_GAINS
@@ -170,6 +170,10 @@ def swarm(cfg: SwarmConfig, progress: ProgressCallback | None = None) -> SwarmRe
                         node_mask=res.node_active)
     summary = summarize(cfg, res, met)
     checks = check_expectations(cfg, summary)
+    checks += [Check(c.name, c.expected, c.measured, c.ok) for c in role_checks(
+        res.time, res.position, res.velocity, res.alive, res.nodes, res.node_active,
+        occupancy_radius=mc.occupancy_radius, settle_speed=mc.settle_speed,
+        **cfg.expect.role_args())]
     settings = {"de": cfg.apf.de, "collision_radius": mc.collision_radius,
                 "occupancy_radius": mc.occupancy_radius}
     apf = dict(zip(("ka", "ks", "a", "kr", "r", "kl", "cm"), setup.apf.as_tuple(),
