@@ -13,7 +13,7 @@ Layout: root attributes (besides the common ones) ``seed``, ``optimizer``,
   coordinate ``thesis_run``; ``gains (thesis_run, gain)``, ``cost``,
   ``particles``, ``steps``, ``hours (thesis_run)``;
 * ``/checkpoint`` (partial files only): the optimizer's state arrays (axes
-  named ``n<length>``) and the attribute ``rng_state`` (JSON).
+  named ``<array>_axis<i>``) and the attribute ``rng_state`` (JSON).
 
 A partial file has the history so far plus ``/checkpoint`` and no ``/best``.
 """
@@ -81,11 +81,12 @@ def write(f: h5py.File, r: TuneResult) -> None:
         _write_thesis(f, r.thesis)
     if r.partial:
         c = f.create_group("checkpoint")
-        for size in sorted({n for a in r.checkpoint.values() for n in np.shape(a)}):
-            schema.index(c, f"n{size}", size, f"axis of length {size}")
         for name, data in r.checkpoint.items():
             arr = np.asarray(data)
-            schema.variable(c, name, arr, tuple(f"n{n}" for n in arr.shape), "1")
+            dims = tuple(f"{name}_axis{i}" for i in range(arr.ndim))
+            for dim, size in zip(dims, arr.shape, strict=True):
+                schema.index(c, dim, size, f"axis of {name}")
+            schema.variable(c, name, arr, dims, "1", "optimizer state")
         c.attrs["rng_state"] = json.dumps(r.rng_state)
 
 
