@@ -96,7 +96,7 @@ def test_the_cli_writes_what_the_api_saves(case, runner, tmp_path):
 
 def _assert_equal_results(a, b) -> None:
     """Every field equal (arrays bit for bit), the in-memory checkpoint path aside."""
-    from dataclasses import fields, is_dataclass
+    from dataclasses import fields
 
     for f in fields(a):
         if f.name in ("checkpoint_path",):

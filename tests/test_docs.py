@@ -120,8 +120,8 @@ def test_every_reproduction_command_names_a_valid_config_or_an_earlier_result():
 def test_thesis_parameter_runs_do_what_reproduction_md_says(name, sets, occupied, min_sep,
                                                             tmp_path):
     """docs/reproduction.md, "The thesis's swarm parameters": the measured outcomes."""
-    from quadswarm_cli import api
+    import quadswarm_cli as qs
 
-    out = api.swarm(api.load_config(ROOT / "configs" / "thesis_params" / f"{name}.yaml", sets))
+    out = qs.swarm(qs.load_config(ROOT / "configs" / "thesis_params" / f"{name}.yaml", sets))
     assert out.metrics["nodes_occupied"] == occupied
     assert round(out.metrics["min_separation"], 3) == min_sep

@@ -59,7 +59,7 @@ def test_failure_sends_the_agent_out_and_the_others_retake_the_node(tmp_path):
 
 
 def _roles(pos, vel, alive=None, **kw):
-    from quadswarm_cli.swarm.metrics import role_checks
+    from quadswarm_cli.multiagent.metrics import role_checks
 
     time = np.arange(pos.shape[0], dtype=float)
     nodes = np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 0.0]])

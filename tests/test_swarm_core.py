@@ -11,10 +11,16 @@ import numpy as np
 import pytest
 
 from quadswarm_cli.errors import ConfigError
-from quadswarm_cli.swarm import apf, expressions, metrics, pointmass
-from quadswarm_cli.swarm.apf import APFGains, gradient, gradient_reference, lemma_gains, potential
-from quadswarm_cli.swarm.expressions import compile_expression
-from quadswarm_cli.swarm.pointmass import record_steps, simulate_pointmass
+from quadswarm_cli.multiagent import apf, expressions, metrics, pointmass
+from quadswarm_cli.multiagent.apf import (
+    APFGains,
+    gradient,
+    gradient_reference,
+    lemma_gains,
+    potential,
+)
+from quadswarm_cli.multiagent.expressions import compile_expression
+from quadswarm_cli.multiagent.pointmass import record_steps, simulate_pointmass
 
 # ----------------------------------------------------------------------------- Lemma 4.3.2
 

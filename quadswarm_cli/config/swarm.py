@@ -87,7 +87,7 @@ class NodesConfig(Strict):
                 raise ValueError("nodes.waypoints is empty: give at least one waypoint")
             if self.fixed or self.moving or self.events:
                 raise ValueError("nodes.waypoints cannot be combined with fixed/moving/events")
-        from quadswarm_cli.swarm.expressions import compile_expression
+        from quadswarm_cli.multiagent.expressions import compile_expression
 
         for j, exprs in enumerate(self.moving):
             for c, text in enumerate(exprs):
@@ -257,7 +257,7 @@ class ExpectConfig(Strict):
                                      f"simulation.t_f ({t_f})")
 
     def role_args(self) -> dict[str, tuple]:
-        """The role checks as plain tuples for :func:`quadswarm_cli.swarm.metrics.role_checks`."""
+        """The role checks as plain tuples (for ``multiagent.metrics.role_checks``)."""
         return {
             "taken": tuple((e.node, e.agent) for e in self.node_taken_by),
             "stays": tuple((e.agent, e.after, e.within) for e in self.agent_stays),
@@ -348,7 +348,7 @@ def initial_positions(agents: AgentsConfig) -> np.ndarray:
 
 def apf_gains(cfg: SwarmConfig):
     """The APF gains of a config: the defaults' rules, Lemma 4.3.2, then overrides."""
-    from quadswarm_cli.swarm.apf import APFGains, lemma_gains, single_agent_gains
+    from quadswarm_cli.multiagent.apf import APFGains, lemma_gains, single_agent_gains
 
     a = cfg.apf
     n, m = cfg.agents.n, cfg.nodes.count

@@ -104,8 +104,8 @@ def bench_swarm(n_dense: int = 1000, n_sparse: int = 10_000, sparse_t_f: float =
     """Swarm simulation wall times against the issue's targets (simulation only)."""
     from quadswarm_cli.config.loader import load, validate
     from quadswarm_cli.config.shipped import shipped
+    from quadswarm_cli.multiagent.simulate import simulate_swarm
     from quadswarm_cli.runners.swarm import swarm_setup_of as setup_of
-    from quadswarm_cli.swarm.simulate import simulate_swarm
 
     def timed(cfg) -> float:
         setup = setup_of(cfg)
@@ -119,7 +119,7 @@ def bench_swarm(n_dense: int = 1000, n_sparse: int = 10_000, sparse_t_f: float =
     dense = validate(_swarm_case(n_dense, None, 60.0))
     sparse = validate(_swarm_case(n_sparse, radius, sparse_t_f))
     failure = load(shipped("failure"))
-    timed(load(shipped("failure"), ["simulation.t_f=0.01"]))
+    timed(load(shipped("failure"), ["simulation.t_f=0.01", "expect={}"]))
     t_dense = timed(dense)
     t_sparse = timed(sparse)
     t_fail = timed(failure)

@@ -13,11 +13,11 @@ from quadswarm_cli.config.experiments import vehicle_of
 from quadswarm_cli.config.loader import normalized_yaml
 from quadswarm_cli.config.swarm import SwarmConfig, apf_gains, initial_positions
 from quadswarm_cli.errors import ResultFileError
+from quadswarm_cli.multiagent.expressions import compile_expression
+from quadswarm_cli.multiagent.metrics import SwarmMetrics, role_checks, swarm_metrics
+from quadswarm_cli.multiagent.simulate import NodePlan, SwarmSetup, simulate_swarm
+from quadswarm_cli.multiagent.simulate import SwarmResult as SwarmTrajectory
 from quadswarm_cli.results import Check, SwarmResult, TuneResult, new_result_fields, open_result
-from quadswarm_cli.swarm.expressions import compile_expression
-from quadswarm_cli.swarm.metrics import SwarmMetrics, role_checks, swarm_metrics
-from quadswarm_cli.swarm.simulate import NodePlan, SwarmSetup, simulate_swarm
-from quadswarm_cli.swarm.simulate import SwarmResult as SwarmTrajectory
 from quadswarm_cli.tuning.thesis import FINAL_GAINS
 
 #: on_progress(k, n_steps)

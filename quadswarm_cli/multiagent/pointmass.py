@@ -19,7 +19,7 @@ so put the nodes in the agents' plane.
 
 Dead agents (``alive_fn(t)[i]`` False) drop out where they are: zero control,
 zero velocity, position held; they neither feel nor are felt by the others
-(see :mod:`quadswarm_cli.swarm.apf`). An agent that comes back alive resumes
+(see :mod:`quadswarm_cli.multiagent.apf`). An agent that comes back alive resumes
 from rest at that position.
 
 Array convention: ``time (T,)``, ``pos (T, N, 3)``, ``vel (T, N, 3)``.
@@ -34,7 +34,7 @@ from collections.abc import Callable
 import numpy as np
 
 from quadswarm_cli.errors import ConfigError
-from quadswarm_cli.swarm.apf import APFGains, GradientMethod, gradient
+from quadswarm_cli.multiagent.apf import APFGains, GradientMethod, gradient
 
 __all__ = [
     "AliveFn",
@@ -89,7 +89,7 @@ def pointmass_control(v: np.ndarray, grad: np.ndarray, K: np.ndarray, phi_b: flo
     v : (N, 3)
         Velocities, m/s.
     grad : (N, 3)
-        ``grad_{x_i} V_i`` (PU/m, read as m/s), from :func:`~quadswarm_cli.swarm.apf.gradient`.
+        ``grad_{x_i} V_i`` (PU/m, read as m/s), from :func:`~quadswarm_cli.multiagent.apf.gradient`.
     K : (3,)
         Discontinuous gains ``(Kx, Ky, Kz)``, m/s^2.
     phi_b : float
@@ -164,7 +164,7 @@ def simulate_pointmass(
     assignment : (N,) int, optional
         Node index per agent or -1 (Fig 4.13).
     gradient_method : {"auto", "dense", "pairs", "reference"}
-        Passed to :func:`~quadswarm_cli.swarm.apf.gradient`.
+        Passed to :func:`~quadswarm_cli.multiagent.apf.gradient`.
 
     Returns
     -------

@@ -3,7 +3,7 @@
 Pure numerics (no I/O). Per step ``k`` (time ``t = k dt``):
 
 1. failures due by ``t`` take effect: the agent is no longer alive: it feels
-   nobody and nobody feels it (:mod:`quadswarm_cli.swarm.apf`), and it is sent
+   nobody and nobody feels it (:mod:`quadswarm_cli.multiagent.apf`), and it is sent
    out in -z: its law becomes ``u = -K sat((x' - v_out) / phi_b)`` with
    ``v_out = (0, 0, -fail_speed)`` (planar point masses: ``v_out = 0``, they stop);
 2. the waypoint node advances when a live agent is within the switching radius;
@@ -26,8 +26,8 @@ import numpy as np
 
 from quadswarm_cli.flight.params import Vehicle
 from quadswarm_cli.flight.simulate import position_controlled_step
-from quadswarm_cli.swarm.apf import APFGains, gradient
-from quadswarm_cli.swarm.pointmass import pointmass_control, record_steps
+from quadswarm_cli.multiagent.apf import APFGains, gradient
+from quadswarm_cli.multiagent.pointmass import pointmass_control, record_steps
 
 
 @dataclass(frozen=True)
