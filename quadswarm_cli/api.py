@@ -20,7 +20,7 @@ from quadswarm_cli.config.shipped import resolve
 from quadswarm_cli.errors import ConfigError
 from quadswarm_cli.results import Result, SimulateResult, SwarmResult, TuneResult
 from quadswarm_cli.results import open_result as _open_result
-from quadswarm_cli.runners.simulate import simulate as _simulate
+from quadswarm_cli.runners.flight_test import simulate as _simulate
 from quadswarm_cli.runners.swarm import ProgressCallback
 from quadswarm_cli.runners.swarm import swarm as _swarm
 from quadswarm_cli.runners.tune import StepCallback

@@ -37,7 +37,8 @@ class TuneSummary:
 def read_tune_summary(path: Path) -> TuneSummary:
     """The numbers a table needs from one finished tune file."""
     r = open_result(path, ("tune",))
-    assert isinstance(r, TuneResult) and r.best_gains is not None and r.best_cost is not None
+    if not isinstance(r, TuneResult) or r.best_gains is None or r.best_cost is None:
+        raise ResultFileError(f"{path}: no winner in this tune file (unfinished?)")
     cfg = r.config
     ref: dict[tuple[int, int], float] = {}
     if r.thesis is not None:

@@ -92,8 +92,7 @@ def tune(
         if ckpt is None or not ckpt.exists():
             raise ResultFileError(f"{ckpt}: no partial run to resume")
         rec = open_result(ckpt, ("tune",), partial_ok=True)
-        assert isinstance(rec, TuneResult)
-        if rec.config_yaml != config_yaml:
+        if not isinstance(rec, TuneResult) or rec.config_yaml != config_yaml:
             raise ConfigError(
                 f"{ckpt} belongs to another config (its normalised config differs); "
                 "refusing to resume. Use the same config and --set overrides, or --fresh.")
