@@ -241,12 +241,15 @@ def tables(
     from quadswarm_cli.sweep.display import summary_table
     from quadswarm_cli.tuning import thesis
 
-    summaries = collect(results_dir)
+    skipped: list[str] = []
+    summaries = collect(results_dir, skipped)
+    for message in skipped:
+        err_console.print(f"warning: {message}", highlight=False)
     target = out_dir or results_dir / "tables"
     written = write_tables(summaries, target)
     sweeps = write_sweep_summaries(results_dir)
     if json_:
-        emit({"kind": "tables", "out_dir": target,
+        emit({"kind": "tables", "out_dir": target, "skipped": skipped,
               "tables": {t: [r.as_dict() for r in rows] for t, rows in written.items()},
               "sweeps": {str(d): [r.as_dict() for r in rows] for d, rows in sweeps.items()}})
         return

@@ -115,3 +115,20 @@ def test_a_sweep_resumed_by_another_version_asks_what_to_do(runner, tmp_path):
     assert _versions(out / "runs.csv") == [__version__, __version__]
     assert invoke(runner, "sweep", spec, "--sync", "--out-dir", out,
                   "--rerun-outdated", "--keep-outdated").exit_code == 2
+
+
+def test_tables_skip_a_damaged_tune_file_with_a_warning(runner, tmp_path):
+    for name in ("a", "b"):
+        assert invoke(runner, "tune", "pso_quick", "--set", "simulation.t_f=0.5", "--set",
+                      "pso.steps=2", "--out", tmp_path / f"{name}.h5", "-q").exit_code == 0
+    with h5py.File(tmp_path / "b.h5", "a") as f:
+        del f["best/gains"]
+    (tmp_path / "junk.h5").write_bytes(b"not hdf5")
+    r = invoke(runner, "tables", tmp_path, "--json")
+    assert r.exit_code == 0
+    doc = json.loads(r.stdout)
+    ours = [row for row in doc["tables"]["3.1"] if row["source"].startswith("quadswarm")]
+    assert len(ours) == 1  # a.h5 still counts
+    assert any("b.h5" in m and "/best/gains" in m for m in doc["skipped"])
+    assert any("junk.h5" in m for m in doc["skipped"])
+    assert "warning: skipped" in r.stderr

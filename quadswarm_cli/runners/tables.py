@@ -15,7 +15,7 @@ import numpy as np
 
 from quadswarm_cli.errors import ResultFileError
 from quadswarm_cli.flight.params import GAIN_NAMES
-from quadswarm_cli.results import TuneResult, open_result
+from quadswarm_cli.results import TuneResult, open_result, read_header
 from quadswarm_cli.tuning import thesis
 
 
@@ -59,16 +59,30 @@ def read_tune_summary(path: Path) -> TuneSummary:
     )
 
 
-def collect(results_dir: Path) -> list[TuneSummary]:
-    """Every finished tune file directly under ``results_dir`` (partial files skipped)."""
+def collect(results_dir: Path, warnings: list[str] | None = None) -> list[TuneSummary]:
+    """Every finished tune file directly under ``results_dir``.
+
+    Files of other kinds and unfinished runs are passed over; a tune file that
+    cannot be read (damaged, older schema) is skipped with a message appended
+    to ``warnings``, and the others still count.
+    """
     if not results_dir.is_dir():
         raise ResultFileError(f"{results_dir}: no such directory")
     out = []
     for p in sorted(results_dir.glob("*.h5")):
         try:
+            header = read_header(p, partial_ok=True)
+        except ResultFileError as exc:
+            if warnings is not None:
+                warnings.append(f"skipped {exc}")
+            continue
+        if header.get("kind") != "tune" or header.get("partial"):
+            continue  # other kinds live here too; unfinished runs have no winner
+        try:
             out.append(read_tune_summary(p))
-        except ResultFileError:
-            continue  # not a tune file: other kinds live here too
+        except ResultFileError as exc:
+            if warnings is not None:
+                warnings.append(f"skipped {exc}")
     return out
 
 

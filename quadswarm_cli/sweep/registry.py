@@ -40,7 +40,7 @@ class RunKind:
         The experiment kind (``cfg.kind``).
     run:
         The runner. If ``can_resume`` is given it also takes ``resume=`` and
-        ``fresh=`` keywords (as :func:`~quadswarm_cli.runners.tune.run_tune`).
+        ``fresh=`` keywords (as :func:`run_tune_task`).
     can_resume:
         ``None`` if the runner is not checkpointed.
     summarize:
