@@ -113,9 +113,14 @@ def open_result(path: str | Path, kinds: tuple[str, ...] = FILE_KINDS,
 
 
 def read_header(path: str | Path, kinds: tuple[str, ...] = FILE_KINDS,
-                partial_ok: bool = False) -> dict[str, Any]:
-    """The root attributes of a result file (plain values), without reading its data."""
-    with open_h5(Path(path), kinds, partial_ok=partial_ok) as f:
+                partial_ok: bool = False, check: bool = False) -> dict[str, Any]:
+    """The root attributes of a result file (plain values), without reading its data;
+    ``check=True`` also verifies the schema version and the datasets its kind needs
+    (:class:`~quadswarm_cli.errors.ResultFileError` naming what is missing)."""
+    p = Path(path)
+    with open_h5(p, kinds, partial_ok=partial_ok) as f:
+        if check:
+            _check(f, p, str(f.attrs["kind"]))
         return schema.read_attrs(f)
 
 

@@ -76,10 +76,10 @@ def aggregate_sweep(sweep_dir: Path) -> list[SummaryRow]:
         path = files.final_path(sweep_dir, row.hash)
         try:
             kind, elapsed, _ = files.root_facts(path)
+            entry = RUNNERS.get(kind)
+            metrics = entry.summarize(path) if entry and entry.summarize else {}
         except ResultFileError:
-            continue  # listed as done but gone: the next sweep run redoes it
-        entry = RUNNERS.get(kind)
-        metrics = entry.summarize(path) if entry and entry.summarize else {}
+            continue  # listed as done but gone or damaged: the next sweep run redoes it
         groups[row.overrides].append((row.seed, {**metrics, "elapsed_s": elapsed}))
     out = []
     for key, runs in groups.items():

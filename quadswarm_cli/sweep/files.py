@@ -30,9 +30,10 @@ def work_path(sweep_dir: Path, digest: str) -> Path:
 
 
 def is_complete(path: Path, config_yaml: str, kind: str) -> bool:
-    """``path`` is a finished (not partial) result file of ``kind`` with this config."""
+    """``path`` is a finished (not partial), undamaged result file of ``kind`` with this
+    config."""
     try:
-        return str(results.read_header(path, (kind,))["config"]) == config_yaml
+        return str(results.read_header(path, (kind,), check=True)["config"]) == config_yaml
     except (ResultFileError, OSError, KeyError):
         return False
 
