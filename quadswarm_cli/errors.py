@@ -7,6 +7,29 @@ message and exits with code 2 (bad input) without a traceback.
 
 from __future__ import annotations
 
+#: characters of a user's value quoted in a message (the rest is counted, not shown)
+QUOTE_CHARS = 200
+
+
+def short(value: object, limit: int = QUOTE_CHARS) -> str:
+    """``repr(value)`` cut to ``limit`` characters, saying how long it was.
+
+    Every message that quotes a user's value goes through this, so a 50 MB
+    value or an expanded alias is never echoed back whole.
+    """
+    try:
+        text = repr(value)
+    except RecursionError:
+        return f"<a {type(value).__name__} nested too deeply to show>"
+    return clip(text, limit)
+
+
+def clip(text: str, limit: int = QUOTE_CHARS) -> str:
+    """``text`` cut to ``limit`` characters, saying how long it was."""
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit]}... ({len(text):,} characters)"
+
 
 class QuadswarmError(Exception):
     """Base class of every error that quadswarm reports to a user."""
@@ -40,3 +63,13 @@ class ConfigError(QuadswarmError):
 
 class ResultFileError(QuadswarmError):
     """A result file is missing, not a quadswarm file, partial, or of the wrong kind."""
+
+
+class BudgetError(QuadswarmError):
+    """A run would need more memory than allowed (checked before anything runs)."""
+
+
+class OutputError(QuadswarmError):
+    """An output path cannot be written: not writable, a directory or device, locked by
+    another writer, or a write failed (disk full, quota, read-only); nothing half-written
+    is left and the message says how to resume."""

@@ -2,33 +2,44 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from quadswarm_cli.flight.params import GAIN_NAMES, TABLE_2_1
 
+#: seeds are stored in HDF5 as int64 and fed to numpy: 0 <= seed < 2**63
+SEED_MAX = 2**63 - 1
+#: a generous ceiling for lengths, m (the world of a swarm scenario)
+LENGTH_MAX = 1e6
+
 
 class Strict(BaseModel):
-    """Base of every config section: unknown keys are errors, values are immutable."""
+    """Base of every config section: unknown keys are errors, values are immutable, and
+    every float is finite (NaN and +-inf are refused: ``allow_inf_nan=False``)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+def seed_field(description: str = "seed of a numpy Generator") -> Any:
+    """An integer seed ``0 <= seed < 2**63`` (what numpy and an int64 attribute hold)."""
+    return Field(0, ge=0, le=SEED_MAX, description=description)
 
 
 class VehicleConfig(Strict):
     """Vehicle parameters, Table 2.1 by default (SI units)."""
 
-    m: float = Field(TABLE_2_1["m"], gt=0, description="mass, kg")
-    g: float = Field(TABLE_2_1["g"], gt=0, description="gravity, m/s^2")
-    l: float = Field(TABLE_2_1["l"], gt=0, description="arm length, m")
-    Ixx: float = Field(TABLE_2_1["Ixx"], gt=0, description="inertia, kg m^2")
-    Iyy: float = Field(TABLE_2_1["Iyy"], gt=0, description="inertia, kg m^2")
-    Izz: float = Field(TABLE_2_1["Izz"], gt=0, description="inertia, kg m^2")
-    Jr: float = Field(TABLE_2_1["Jr"], ge=0, description="rotor inertia, kg m^2")
-    Kf: float = Field(TABLE_2_1["Kf"], gt=0, description="thrust factor, N s^2")
-    Km: float = Field(TABLE_2_1["Km"], gt=0, description="drag factor, N m s^2")
+    m: float = Field(TABLE_2_1["m"], gt=0, le=1e3, description="mass, kg")
+    g: float = Field(TABLE_2_1["g"], gt=0, le=100, description="gravity, m/s^2")
+    l: float = Field(TABLE_2_1["l"], gt=0, le=10, description="arm length, m")
+    Ixx: float = Field(TABLE_2_1["Ixx"], gt=0, le=1e3, description="inertia, kg m^2")
+    Iyy: float = Field(TABLE_2_1["Iyy"], gt=0, le=1e3, description="inertia, kg m^2")
+    Izz: float = Field(TABLE_2_1["Izz"], gt=0, le=1e3, description="inertia, kg m^2")
+    Jr: float = Field(TABLE_2_1["Jr"], ge=0, le=10, description="rotor inertia, kg m^2")
+    Kf: float = Field(TABLE_2_1["Kf"], gt=0, le=1, description="thrust factor, N s^2")
+    Km: float = Field(TABLE_2_1["Km"], gt=0, le=1, description="drag factor, N m s^2")
     omega_max: float | None = Field(
-        None, gt=0, description="rotor speed limit, rad/s; null = ideal actuators"
+        None, gt=0, le=1e5, description="rotor speed limit, rad/s; null = ideal actuators"
     )
 
 
@@ -39,7 +50,8 @@ class SimulationConfig(Strict):
     t_f: float = Field(10.0, gt=0, le=3600, description="final time, s")
     integrator: Literal["rk4", "euler"] = "rk4"
     law: Literal["sgn", "sat"] = Field("sgn", description="reaching-law switching function")
-    boundary_layer: float = Field(0.1, gt=0, description="sat boundary-layer width (law: sat)")
+    boundary_layer: float = Field(0.1, gt=0, le=1e3,
+                                  description="sat boundary-layer width (law: sat)")
     engine: Literal["numba", "numpy"] = Field("numba", description="numpy = reference engine")
 
     @model_validator(mode="after")
@@ -53,18 +65,18 @@ class SignalsConfig(Strict):
     """Test signals: unit step and sine per channel (m for z, rad for the angles)."""
 
     mode: Literal["coupled", "decoupled"] = "coupled"
-    step_amplitude: float = Field(1.0, gt=0)
-    sine_amplitude: float = Field(1.0, gt=0)
-    sine_omega: float = Field(1.0, gt=0, description="rad/s")
+    step_amplitude: float = Field(1.0, gt=0, le=1e3)
+    sine_amplitude: float = Field(1.0, gt=0, le=1e3)
+    sine_omega: float = Field(1.0, gt=0, le=1e4, description="rad/s")
 
 
 class ChannelWeights(Strict):
-    """One non-negative weight per channel."""
+    """One non-negative, finite weight per channel (at most 1e9)."""
 
-    z: float = Field(1.0, ge=0)
-    phi: float = Field(1.0, ge=0)
-    theta: float = Field(1.0, ge=0)
-    psi: float = Field(1.0, ge=0)
+    z: float = Field(1.0, ge=0, le=1e9)
+    phi: float = Field(1.0, ge=0, le=1e9)
+    theta: float = Field(1.0, ge=0, le=1e9)
+    psi: float = Field(1.0, ge=0, le=1e9)
 
     def as_tuple(self) -> tuple[float, float, float, float]:
         return (self.z, self.phi, self.theta, self.psi)
@@ -91,23 +103,23 @@ class CostConfig(Strict):
     kind: Literal["full", "mse"] = "full"
     alpha: AlphaConfig = AlphaConfig()
     alpha_mse: ChannelWeights = ChannelWeights()
-    steady_rate: float = Field(0.05, gt=0, description="|y'| below this is steady, 1/s")
-    steady_hold: float = Field(0.5, ge=0, description="steady for at least this long, s")
-    tau_penalty: float = Field(20.0, gt=0, description="tau when not settled, s")
-    divergence_penalty: float = Field(1.0e6, gt=0, description="J of a diverged flight")
+    steady_rate: float = Field(0.05, gt=0, le=1e6, description="|y'| below this is steady, 1/s")
+    steady_hold: float = Field(0.5, ge=0, le=3600, description="steady for at least this long, s")
+    tau_penalty: float = Field(20.0, gt=0, le=1e6, description="tau when not settled, s")
+    divergence_penalty: float = Field(1.0e6, gt=0, le=1e15, description="J of a diverged flight")
 
 
 class Gains(Strict):
-    """SMC gains (2.6), MODEL.md order."""
+    """SMC gains (2.6), MODEL.md order; each in (0, 1e6]."""
 
-    k_z: float = Field(gt=0)
-    k_phi: float = Field(gt=0)
-    k_theta: float = Field(gt=0)
-    k_psi: float = Field(gt=0)
-    c_z: float = Field(gt=0)
-    c_phi: float = Field(gt=0)
-    c_theta: float = Field(gt=0)
-    c_psi: float = Field(gt=0)
+    k_z: float = Field(gt=0, le=1e6)
+    k_phi: float = Field(gt=0, le=1e6)
+    k_theta: float = Field(gt=0, le=1e6)
+    k_psi: float = Field(gt=0, le=1e6)
+    c_z: float = Field(gt=0, le=1e6)
+    c_phi: float = Field(gt=0, le=1e6)
+    c_theta: float = Field(gt=0, le=1e6)
+    c_psi: float = Field(gt=0, le=1e6)
 
     def as_tuple(self) -> tuple[float, ...]:
         return tuple(getattr(self, n) for n in GAIN_NAMES)

@@ -16,6 +16,7 @@ from quadswarm_cli.config.common import (
     SimulationConfig,
     Strict,
     VehicleConfig,
+    seed_field,
 )
 from quadswarm_cli.flight.params import GAIN_NAMES, Vehicle, make_vehicle
 from quadswarm_cli.flight.signals import SignalSpec
@@ -71,7 +72,7 @@ class TuneConfig(FlightExperiment):
     kind: Literal["tune"]
     optimizer: Literal["pso", "de"] = "pso"
     pso: PSOConfig = PSOConfig()
-    seed: int = Field(0, ge=0, description="seed of the one numpy Generator of the run")
+    seed: int = seed_field("seed of the one numpy Generator of the run")
 
 
 def vehicle_of(cfg: VehicleConfig) -> Vehicle:

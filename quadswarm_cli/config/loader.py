@@ -13,25 +13,118 @@ import yaml
 from pydantic import BaseModel, TypeAdapter, ValidationError
 
 from quadswarm_cli.config.experiments import KINDS, ExperimentConfig
-from quadswarm_cli.errors import ConfigError
+from quadswarm_cli.errors import QUOTE_CHARS, ConfigError, clip, short
 
 _ADAPTER: TypeAdapter[Any] = TypeAdapter(ExperimentConfig)
 
 
-def read_yaml(path: str | Path) -> dict[str, Any]:
-    """Parse a YAML mapping from ``path`` (a config is data: ``safe_load`` only)."""
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError("no such file" if not p.exists() else "not a file", source=str(p))
+#: bounds on what a config file may ask of the YAML parser (a config is small data)
+MAX_FILE_BYTES = 16 * 2**20
+MAX_DEPTH = 32
+#: nodes that aliases may add beyond those written out (``&a`` reused by ``*a``)
+MAX_ALIAS_NODES = 10_000
+#: problems listed in one validation message (the rest are counted)
+MAX_PROBLEMS = 20
+
+
+def parse_yaml(text: str, source: str | None = None, what: str = "YAML") -> Any:
+    """``yaml.safe_load`` with bounds: nesting depth, alias expansion, no recursion.
+
+    The text is first streamed as events (no objects built) to bound the nesting
+    depth; the node graph is then composed and its expanded size counted (an
+    alias counts the whole subtree it names) before any Python object is made,
+    so a 300-byte alias bomb is refused in microseconds instead of growing to
+    gigabytes. Raises :class:`ConfigError` for invalid YAML or a bound exceeded.
+    """
     try:
-        data = yaml.safe_load(p.read_text(encoding="utf-8"))
+        depth = 0
+        for event in yaml.parse(text, Loader=yaml.SafeLoader):
+            if isinstance(event, yaml.CollectionStartEvent):
+                depth += 1
+                if depth > MAX_DEPTH:
+                    raise ConfigError(_at(event, f"{what} nested deeper than {MAX_DEPTH} "
+                                                 "levels; a config is shallow data"),
+                                      source=source)
+            elif isinstance(event, yaml.CollectionEndEvent):
+                depth -= 1
+        loader = yaml.SafeLoader(text)
+        try:
+            node = loader.get_single_node()
+            if node is None:
+                return None
+            _check_expansion(node, source, what)
+            return loader.construct_document(node)
+        finally:
+            loader.dispose()
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or str(exc)
-        raise ConfigError(f"invalid YAML{where}: {problem}", source=str(p)) from None
+        raise ConfigError(f"invalid {what}{where}: {clip(str(problem))}", source=source) from None
+
+
+def _at(event: Any, message: str) -> str:
+    mark = getattr(event, "start_mark", None)
+    return f"{message} (line {mark.line + 1})" if mark else message
+
+
+def _check_expansion(root: yaml.Node, source: str | None, what: str) -> None:
+    """Refuse a node graph whose aliases expand beyond :data:`MAX_ALIAS_NODES` extra
+    nodes or :data:`MAX_DEPTH` levels, or that contains itself (a recursive alias)."""
+    size: dict[int, int] = {}
+    height: dict[int, int] = {}
+    on_path: set[int] = set()
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    while stack:
+        node, done = stack.pop()
+        key = id(node)
+        kids = _children(node)
+        if done:
+            on_path.discard(key)
+            size[key] = 1 + sum(size[id(c)] for c in kids)
+            height[key] = 1 + max((height[id(c)] for c in kids), default=0)
+            if size[key] - len(size) > MAX_ALIAS_NODES or height[key] > MAX_DEPTH:
+                raise ConfigError(_at(node, f"{what} aliases expand beyond "
+                                            f"{MAX_ALIAS_NODES:,} extra nodes or {MAX_DEPTH} "
+                                            "levels; write the values out instead"),
+                                  source=source)
+            continue
+        if key in size:
+            continue
+        if key in on_path:
+            raise ConfigError(_at(node, f"{what} alias refers to itself (a recursive "
+                                        "structure); a config is a tree"), source=source)
+        on_path.add(key)
+        stack.append((node, True))
+        stack.extend((c, False) for c in kids if id(c) not in size)
+
+
+def _children(node: yaml.Node) -> list[yaml.Node]:
+    if isinstance(node, yaml.MappingNode):
+        return [n for pair in node.value for n in pair]
+    if isinstance(node, yaml.SequenceNode):
+        return list(node.value)
+    return []
+
+
+def read_yaml(path: str | Path) -> dict[str, Any]:
+    """Parse a YAML mapping from ``path`` (a config is data: safe, bounded parsing only)."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError("no such file" if not p.exists() else "not a file", source=str(p))
+    try:
+        with p.open("rb") as fh:
+            raw = fh.read(MAX_FILE_BYTES + 1)
+    except OSError as exc:
+        raise ConfigError(f"cannot read: {exc.strerror}", source=str(p)) from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ConfigError(f"larger than {MAX_FILE_BYTES // 2**20} MiB; a config is small "
+                          "data (large inputs belong in data files)", source=str(p))
+    try:
+        text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise ConfigError("not a UTF-8 text file", source=str(p)) from None
+    data = parse_yaml(text, str(p))
     if data is None:
         data = {}
     if not isinstance(data, dict):
@@ -50,14 +143,18 @@ def apply_overrides(data: dict[str, Any], overrides: list[str], source: str | No
     out = _deep_copy(data)
     for item in overrides:
         if "=" not in item:
-            raise ConfigError(f"--set {item!r}: expected key.path=value", source=source)
+            raise ConfigError(f"--set {short(item)}: expected key.path=value", source=source)
         key, _, raw = item.partition("=")
         parts = [k for k in key.strip().split(".")]
         if not all(parts):
-            raise ConfigError(f"--set {item!r}: empty key in path {key!r}", source=source)
+            raise ConfigError(f"--set {short(item)}: empty key in path {short(key)}",
+                              source=source)
         try:
-            value = yaml.safe_load(raw) if raw.strip() else None
-        except yaml.YAMLError:
+            value = parse_yaml(raw, source, what=f"--set {short(key)} value") \
+                if raw.strip() else None
+        except ConfigError as exc:
+            if not exc.message.startswith("invalid"):
+                raise  # a bound exceeded
             value = raw
         node = out
         for i, k in enumerate(parts[:-1]):
@@ -66,7 +163,7 @@ def apply_overrides(data: dict[str, Any], overrides: list[str], source: str | No
                 nxt = node[k] = {}
             if not isinstance(nxt, dict):
                 path = ".".join(parts[: i + 1])
-                raise ConfigError(f"--set {item!r}: {path} is a value, not a section",
+                raise ConfigError(f"--set {short(item)}: {path} is a value, not a section",
                                   source=source)
             node = nxt
         node[parts[-1]] = value
@@ -101,9 +198,11 @@ def format_validation_error(exc: ValidationError, source: str | None) -> ConfigE
             path, msg = "kind", f"missing; one of: {', '.join(KINDS)}"
         got = err.get("input")
         shown = "" if err["type"] in ("missing", "union_tag_not_found") or isinstance(
-            got, dict) else f" (got {got!r})"
-        lines.append(f"{path}: {msg}{shown}")
+            got, dict) else f" (got {short(got)})"
+        lines.append(f"{clip(path)}: {clip(msg, 2 * QUOTE_CHARS)}{shown}")
     head = f"{len(lines)} problem(s) in the config"
+    if len(lines) > MAX_PROBLEMS:
+        lines = [*lines[:MAX_PROBLEMS], f"... and {len(lines) - MAX_PROBLEMS} more"]
     return ConfigError(head + ":\n  " + "\n  ".join(lines), source=source)
 
 

@@ -7,20 +7,25 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from quadswarm_cli.config.common import Gains, Strict, VehicleConfig
+from quadswarm_cli.config.common import LENGTH_MAX, Gains, Strict, VehicleConfig, seed_field
 from quadswarm_cli.errors import ConfigError
 
-Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
-Point = Annotated[list[float], Field(min_length=2, max_length=3)]
+#: a coordinate or vector component: finite, |x| <= LENGTH_MAX
+Coord = Annotated[float, Field(ge=-LENGTH_MAX, le=LENGTH_MAX)]
+Vec3 = Annotated[list[Coord], Field(min_length=3, max_length=3)]
+Point = Annotated[list[Coord], Field(min_length=2, max_length=3)]
+#: a time of an event, s (finite; after t_f it never happens)
+EventTime = Annotated[float, Field(ge=0, le=1e6, description="s")]
 
 
 class RandomStart(Strict):
     """Agents started uniformly at random (a box, or a disc in the x-y plane)."""
 
     center: Vec3 = [0.0, 0.0, 0.0]
-    half_width: float = Field(10.0, gt=0, description="box half side or disc radius, m")
+    half_width: float = Field(10.0, gt=0, le=LENGTH_MAX,
+                              description="box half side or disc radius, m")
     shape: Literal["box", "disc"] = "box"
-    seed: int = Field(0, ge=0)
+    seed: int = seed_field()
 
 
 class AgentsConfig(Strict):
@@ -59,7 +64,7 @@ class AgentsConfig(Strict):
 class NodeEvent(Strict):
     """Add a node at, or remove node ``remove`` (an index) from, ``time``."""
 
-    time: float = Field(ge=0, description="s")
+    time: EventTime
     add: Vec3 | None = None
     remove: int | None = Field(None, ge=0)
 
@@ -77,7 +82,8 @@ class NodesConfig(Strict):
     moving: list[Annotated[list[str], Field(min_length=3, max_length=3)]] = Field(
         [], description='[x(t), y(t), z(t)] expressions, e.g. "sin(0.5*t) + 3"')
     waypoints: list[Vec3] | None = None
-    switch_radius: float = Field(1.0, gt=0, description="next waypoint when within, m")
+    switch_radius: float = Field(1.0, gt=0, le=LENGTH_MAX,
+                                 description="next waypoint when within, m")
     events: list[NodeEvent] = []
 
     @model_validator(mode="after")
@@ -123,24 +129,24 @@ class APFConfig(Strict):
     ``kr = kl = 0`` and the node well ``ks``/``a`` as given (default 0 and 1).
     """
 
-    de: float = Field(3.0, description="equilibrium distance, m")
-    ka: float | None = None
-    cm: float = 0.5
-    cs: float = 30.0
-    dl: float | None = None
-    ds: float | None = None
-    kr: float | None = None
-    r: float | None = None
-    ks: float | None = None
-    kl: float | None = None
-    a: float | None = None
+    de: float = Field(3.0, gt=0, le=1e4, description="equilibrium distance, m")
+    ka: float | None = Field(None, gt=0, le=1e6)
+    cm: float = Field(0.5, ge=1e-6, le=1e4, description="smoothing length, m")
+    cs: float = Field(30.0, le=700, description="> 1; Lambert W overflows beyond ~700")
+    dl: float | None = Field(None, ge=-1e6, le=1e6)
+    ds: float | None = Field(None, ge=-1e6, le=1e6)
+    kr: float | None = Field(None, ge=-1e9, le=1e9)
+    r: float | None = Field(None, ge=-1e9, le=1e9)
+    ks: float | None = Field(None, ge=-1e9, le=1e9)
+    kl: float | None = Field(None, ge=-1e9, le=1e9)
+    a: float | None = Field(None, ge=-1e9, le=1e9)
 
 
 class ControlConfig(Strict):
     """Position law (4.83): ``u = -K sat((x' + grad V) / boundary_layer)``."""
 
     K: Vec3 = Field([2.0, 2.0, 2.0], description="[Kx, Ky, Kz], m/s^2")
-    boundary_layer: float = Field(0.5, gt=0, description="phi_b, m/s")
+    boundary_layer: float = Field(0.5, gt=0, le=1e3, description="phi_b, m/s")
 
     @model_validator(mode="after")
     def _non_negative(self) -> ControlConfig:
@@ -156,7 +162,7 @@ class QuadAgentConfig(Strict):
     gains_from: str | None = Field(None, description="a tune result file: its /best/gains")
     vehicle: VehicleConfig = VehicleConfig()
     law: Literal["sgn", "sat"] = "sat"
-    boundary_layer: float = Field(0.1, gt=0)
+    boundary_layer: float = Field(0.1, gt=0, le=1e3)
     integrator: Literal["rk4", "euler"] = "rk4"
 
     @model_validator(mode="after")
@@ -170,12 +176,12 @@ class Failure(Strict):
     """Agent ``agent`` (0-based) fails at ``time``: it leaves the swarm."""
 
     agent: int = Field(ge=0)
-    time: float = Field(ge=0, description="s")
+    time: EventTime
 
 
 class EventsConfig(Strict):
     failures: list[Failure] = []
-    fail_speed: float = Field(1.0, gt=0, description="a failed agent descends at this, m/s")
+    fail_speed: float = Field(1.0, gt=0, le=1e3, description="a failed agent descends at this, m/s")
 
 
 class SwarmSimulationConfig(Strict):
@@ -190,9 +196,12 @@ class SwarmSimulationConfig(Strict):
 
 
 class MetricsConfig(Strict):
-    collision_radius: float = Field(0.3, gt=0, description="closer than this is a collision, m")
-    occupancy_radius: float = Field(0.5, gt=0, description="a node within this is occupied, m")
-    settle_speed: float = Field(0.05, gt=0, description="all speeds below this: settled, m/s")
+    collision_radius: float = Field(0.3, gt=0, le=LENGTH_MAX,
+                                    description="closer than this is a collision, m")
+    occupancy_radius: float = Field(0.5, gt=0, le=LENGTH_MAX,
+                                    description="a node within this is occupied, m")
+    settle_speed: float = Field(0.05, gt=0, le=1e6,
+                                description="all speeds below this: settled, m/s")
 
 
 class ExpectConfig(Strict):
@@ -211,7 +220,7 @@ class ExpectConfig(Strict):
 
 class SwarmOutputConfig(Strict):
     path: str | None = None
-    every: int = Field(10, ge=1, description="record every this many steps")
+    every: int = Field(10, ge=1, le=2**31, description="record every this many steps")
     figure: str | None = Field(None, pattern=r"^[0-9A-Za-z.]+$",
                                description="thesis figure number, e.g. '4.4', for plot names")
 
@@ -226,7 +235,8 @@ class SwarmConfig(Strict):
     control: ControlConfig = ControlConfig()
     quad: QuadAgentConfig = QuadAgentConfig()
     events: EventsConfig = EventsConfig()
-    communication_radius: float | None = Field(None, gt=0, description="m; null = unlimited")
+    communication_radius: float | None = Field(None, gt=0, le=LENGTH_MAX,
+                                               description="m; null = unlimited")
     assignment: list[int] | Literal["index"] | None = Field(
         None, description="node per agent (-1: any), 'index' = agent i to node i mod M")
     simulation: SwarmSimulationConfig = SwarmSimulationConfig()
