@@ -169,3 +169,115 @@ def test_largest_seed_is_accepted_and_stored(tmp_path, runner):
     with h5py.File(out) as f:
         assert int(f.attrs["seed"]) == 2**63 - 1
 
+
+# --- the memory budget -----------------------------------------------------------------------
+
+BUDGET_CASES = [
+    # (command, config, --set, the key the message must blame)
+    ("tune", "pso_30x100.yaml", ["pso.particles=20000"], "pso.particles = 20000"),
+    ("tune", "pso_30x100.yaml", ["simulation.t_f=3600"], "simulation.t_f = 3600"),
+    ("simulate", "thesis_gains.yaml", ["simulation.dt=1e-9"], "simulation.dt = 1e-09"),
+    ("swarm", "failure.yaml", ["simulation.dt=1e-9"], "simulation.dt = 1e-09"),
+    ("swarm", "large_swarm.yaml", ["agents.count=1000000", "output.every=1"],
+     "output.every = 1"),
+    ("simulate", "thesis_gains.yaml", ["simulation.dt=5e-324"], "simulation.dt"),
+]
+
+
+@pytest.mark.parametrize(("command", "config", "sets", "key"), BUDGET_CASES,
+                         ids=[f"{c}:{' '.join(s)}" for c, _, s, _ in BUDGET_CASES])
+def test_budget_refuses_before_running(tmp_path, runner, monkeypatch, command, config, sets,
+                                       key):
+    monkeypatch.setenv("QUADSWARM_MAX_MEMORY", "16G")
+    out = tmp_path / "sub" / "out.h5"
+    args = [command, CONFIGS / config, "--out", out, "-q"]
+    for s in sets:
+        args += ["--set", s]
+    t = time.perf_counter()
+    _refused(invoke(runner, *args), "needs an estimated", "more than the limit of 14.9 GiB",
+             key, "QUADSWARM_MAX_MEMORY")
+    assert time.perf_counter() - t < 10.0
+    assert not (tmp_path / "sub").exists()  # nothing computed, nothing written
+
+
+def test_budget_limit_from_the_environment(runner, monkeypatch, tmp_path):
+    from quadswarm_cli.config import budget
+
+    cfg = loader.load(CONFIGS / "pso_quick.yaml")
+    est = budget.estimate(cfg)
+    assert budget.BASELINE_BYTES < est.memory < budget.BASELINE_BYTES + 2**30
+    monkeypatch.setenv("QUADSWARM_MAX_MEMORY", str(int(est.memory) - 1))
+    _refused(invoke(runner, "tune", CONFIGS / "pso_quick.yaml", "--out", tmp_path / "q.h5"),
+             "$QUADSWARM_MAX_MEMORY")
+    monkeypatch.setenv("QUADSWARM_MAX_MEMORY", "banana")
+    _refused(invoke(runner, "tune", CONFIGS / "pso_quick.yaml", "--out", tmp_path / "q.h5"),
+             "'banana'", "8G")
+    assert budget.check(cfg, limit="none") == est
+    assert budget.parse_size("2GiB") == 2 * 2**30 and budget.parse_size("1.5e9") == 1.5e9
+    assert not (tmp_path / "q.h5").exists()
+
+
+def test_budget_grows_with_what_drives_it():
+    """The estimate is linear in the batch and in the samples (a property a wrong
+    formula, e.g. one ignoring dt, would break)."""
+    from quadswarm_cli.config import budget
+
+    def arrays(path, *sets):
+        return budget.estimate(loader.load(CONFIGS / path, list(sets))).memory \
+            - budget.BASELINE_BYTES
+
+    one = arrays("pso_30x100.yaml")
+    assert arrays("pso_30x100.yaml", "pso.particles=60") == pytest.approx(2 * one, rel=0.01)
+    assert arrays("pso_30x100.yaml", "simulation.dt=0.0005") == pytest.approx(2 * one, rel=0.01)
+    sw = [arrays("failure.yaml", f"simulation.t_f={t}") for t in (60, 120, 180)]
+    assert sw[2] - sw[1] == pytest.approx(sw[1] - sw[0], rel=0.01) and sw[1] > sw[0]
+
+
+def test_sweep_refuses_an_oversized_run_before_any_runs(tmp_path, runner, monkeypatch):
+    monkeypatch.setenv("QUADSWARM_MAX_MEMORY", "16G")
+    sweep = _write(tmp_path, f"base: {CONFIGS / 'pso_quick.yaml'}\n"
+                   "grid:\n  pso.particles: [2, 20000]\n", name="sw.yaml")
+    _refused(invoke(runner, "sweep", sweep, "--sync", "--out-dir", tmp_path / "runs", "-q"),
+             "run pso.particles=20000", "pso.particles = 20000")
+    assert not (tmp_path / "runs").exists()
+
+
+def _peak_rss(args: list[str], cwd: Path) -> tuple[int, int]:
+    """``(exit status, peak RSS in bytes)`` of a command run in a child process."""
+    import os
+    import subprocess
+
+    p = subprocess.Popen(args, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(p.pid, 0)
+    p.stderr.close()
+    return status, usage.ru_maxrss * 1024  # Linux: kilobytes
+
+
+RSS_CASES = [
+    ("simulate", "thesis_gains.yaml", ["simulation.t_f=150", "simulation.dt=0.0001"]),
+    ("tune", "pso_quick.yaml", ["simulation.t_f=10", "pso.particles=100", "pso.steps=1"]),
+    ("tune", "pso_quick.yaml", ["simulation.t_f=10", "pso.particles=40", "pso.steps=1",
+                                "signals.mode=decoupled", "cost.kind=mse"]),
+    ("swarm", "formation.yaml", ["simulation.t_f=200", "simulation.dt=0.001",
+                                 "output.every=1"]),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("command", "config", "sets"), RSS_CASES,
+                         ids=[f"{c}:{' '.join(s)}" for c, _, s in RSS_CASES])
+def test_budget_bounds_the_measured_peak(tmp_path, command, config, sets):
+    """Estimate >= measured peak RSS of the real run, and within a factor 2.5 of it."""
+    import sys
+
+    from quadswarm_cli.config import budget
+
+    exe = Path(sys.executable).with_name("quadswarm")
+    args = [str(exe), command, str(CONFIGS / config), "--out", str(tmp_path / "o.h5"), "-q"]
+    for s in sets:
+        args += ["--set", s]
+    status, rss = _peak_rss(args, tmp_path)
+    assert status in (0, 256), status  # swarm: exit 1 when its expectations are unmet
+    est = budget.estimate(loader.load(CONFIGS / config, sets)).memory
+    assert rss > 400 * 2**20  # well above the ~240 MiB baseline: a real test of the model
+    assert rss <= est <= 2.5 * rss, (rss / 2**20, est / 2**20)

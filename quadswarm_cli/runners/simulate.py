@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from quadswarm_cli.config import budget
 from quadswarm_cli.config.experiments import SimulateConfig, cost_of, setup_of
 from quadswarm_cli.results.hdf5 import atomic_h5, write_header, write_response
 from quadswarm_cli.tuning.cost import Evaluation, evaluate
@@ -42,6 +43,7 @@ def write_responses(group, ev: Evaluation, j: int = 0) -> None:
 
 def run_simulate(cfg: SimulateConfig, config_yaml: str, out: Path) -> SimulateOutcome:
     """Fly ``cfg.gains``, write ``out`` atomically, return the evaluation."""
+    budget.check(cfg)
     t0 = time.perf_counter()
     gains = np.array(cfg.gains.as_tuple())[None]
     ev = evaluate(gains, setup_of(cfg), cost_of(cfg.cost), responses=True)

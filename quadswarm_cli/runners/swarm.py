@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from quadswarm_cli.config import budget
 from quadswarm_cli.config.experiments import vehicle_of
 from quadswarm_cli.config.swarm import SwarmConfig, apf_gains, initial_positions
 from quadswarm_cli.errors import ResultFileError
@@ -181,6 +182,7 @@ def check_expectations(cfg: SwarmConfig, summary: dict) -> list[Check]:
 def run_swarm(cfg: SwarmConfig, config_yaml: str, out: Path,
               on_progress: Callable[[int, int], None] | None = None) -> SwarmOutcome:
     """Simulate, measure, check and write one swarm run."""
+    budget.check(cfg)
     t0 = time.perf_counter()
     setup = setup_of(cfg)
     res = simulate_swarm(setup, on_progress)

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+from quadswarm_cli.config import budget
 from quadswarm_cli.errors import ConfigError
 from quadswarm_cli.sweep import files
 from quadswarm_cli.sweep.aggregate import write_sweep_summary
@@ -150,6 +151,7 @@ def run_sweep(
         if r.kind not in kinds:
             raise ConfigError(f"no sweep runner for kind {r.kind!r}", path="kind",
                               source=plan.source)
+        budget.check(r.config, source=f"{plan.source}: run {r.label}, seed {r.seed}")
     sweep_dir = Path(sweep_dir).resolve()
     sweep_dir.mkdir(parents=True, exist_ok=True)
     index = sweep_dir / INDEX_NAME

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from quadswarm_cli.config import budget
 from quadswarm_cli.config.experiments import TuneConfig, bounds_of, cost_of, setup_of
 from quadswarm_cli.errors import ConfigError, ResultFileError
 from quadswarm_cli.report import thesis
@@ -74,6 +75,7 @@ def run_tune(
 ) -> TuneOutcome:
     """Run the tuning described by ``cfg``; ``out`` gets the result, ``out.partial`` the
     checkpoint while running. Same config and seed give the same file (timings aside)."""
+    budget.check(cfg)
     if cfg.optimizer == "de":
         if resume:
             raise ConfigError("optimizer: de runs are not checkpointed; run again without "

@@ -1,0 +1,305 @@
+"""Resource budget of a run, estimated from its validated config before anything runs.
+
+Pure: numbers from a config, no simulation. :func:`estimate` gives a run's
+peak memory (bytes, the process included) and its work (vehicle-steps
+flown, agent-pair steps, recorded samples); :func:`check` refuses a run whose
+memory estimate exceeds the limit with a :class:`~quadswarm_cli.errors.BudgetError`
+(exit 2) that names the config keys driving it.
+
+The limit is, in this order: the ``limit`` argument (what ``--max-memory``
+passes), the environment variable ``QUADSWARM_MAX_MEMORY`` (``"8G"``,
+``"512MiB"``, ``"2.5e9"``; ``"0"`` or ``"none"`` = no limit), else the
+machine's available memory (``MemAvailable`` of ``/proc/meminfo``).
+
+The memory model counts the arrays the code allocates (float64 unless
+noted), per flight sample ``T = round(t_f / dt) + 1``:
+
+* flights (:func:`~quadswarm_cli.flight.simulate.fly`): ``y`` and ``u``,
+  ``(B, T, 4)`` each for ``B`` flights at once, and the reference table
+  ``(G, T, 4, 3)`` (once for all sets, once for those flown);
+* the cost (:func:`~quadswarm_cli.tuning.cost.evaluate`): the per-channel
+  responses ``(T, n, 4)`` (``y`` and ``u`` of each test) and its temporaries
+  (differences, cumulative sums, masks: about 72 bytes per gain-set sample);
+* tune: the history ``(K, N, 8)`` positions plus costs and best, twice (the
+  append copies it); the largest batch is the 2N start points (PSO) or the
+  population (DE);
+* swarm: the node plan ``(steps + 1, M, 3)`` with its time and activity
+  vectors (every step, not only the recorded ones), the records ``(T_rec, N, 3)``
+  of position, velocity (and attitude), the metrics' temporaries (chunked,
+  bounded) and, with a communication radius, the neighbour pairs.
+
+:data:`BASELINE_BYTES` is the interpreter with numpy, numba (kernels
+loaded), scipy and h5py. A test measures peak RSS of real runs and holds
+the estimate above it and within a factor of it.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from quadswarm_cli.errors import BudgetError
+
+#: peak RSS of a run whose arrays are negligible (measured 232-242 MiB for simulate,
+#: tune and swarm with cached kernels; rounded up)
+BASELINE_BYTES = 300 * 2**20
+#: cost temporaries per gain-set sample beyond the kept responses (see module docstring)
+COST_TEMP_BYTES = 72
+#: metrics work in chunks of this many float64 elements (swarm/metrics.py), a few at a time
+METRICS_CHUNK_BYTES = 4 * 4_000_000 * 8
+ENV_VAR = "QUADSWARM_MAX_MEMORY"
+
+_F8 = 8
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A run's estimated peak memory and work.
+
+    Attributes
+    ----------
+    kind : the experiment kind.
+    memory : peak resident memory, bytes (``BASELINE_BYTES`` included).
+    parts : bytes of each array group (what ``memory`` sums beyond the baseline).
+    work : counts of what the run does: ``flight_steps`` (vehicle-steps flown),
+        ``pair_steps`` (agent pairs x steps), ``recorded_samples`` (stored rows).
+    drivers : ``(key path, value)`` of the config keys that set the size.
+    """
+
+    kind: str
+    memory: float
+    parts: dict[str, float]
+    work: dict[str, float]
+    drivers: tuple[tuple[str, Any], ...] = field(default=())
+
+
+def steps_of(t_f: float, dt: float) -> float:
+    """Fixed steps covering ``[0, t_f]`` as a float (no overflow for a tiny ``dt``)."""
+    n = t_f / dt
+    return float(round(n)) if math.isfinite(n) and n < 2**62 else math.inf
+
+
+# --- flights and costs --------------------------------------------------------------------
+
+def _sets(mode: str) -> tuple[int, int]:
+    """``(step sets, sine sets)`` flown per gain set."""
+    return (1, 1) if mode == "coupled" else (4, 4)
+
+
+def evaluation_bytes(n: float, samples: float, mode: str, cost_kind: str,
+                     responses: bool = False) -> dict[str, float]:
+    """Peak bytes of one :func:`~quadswarm_cli.tuning.cost.evaluate` of ``n`` gain sets."""
+    step_sets, sine_sets = _sets(mode)
+    tests = 1 if cost_kind == "mse" and not responses else 2
+    groups = step_sets if tests == 1 else step_sets + sine_sets
+    flights = groups * n
+    return {
+        "flight responses y, u (B, T, 4)": 2 * flights * samples * 4 * _F8,
+        "reference tables (G, T, 4, 3)": (step_sets + sine_sets + groups) * samples * 12 * _F8,
+        "cost responses (T, n, 4) per test": 2 * tests * n * samples * 4 * _F8,
+        "cost temporaries": COST_TEMP_BYTES * n * samples,
+    }
+
+
+def _flight_drivers(cfg: Any) -> list[tuple[str, Any]]:
+    return [("simulation.t_f", cfg.simulation.t_f), ("simulation.dt", cfg.simulation.dt),
+            ("signals.mode", cfg.signals.mode)]
+
+
+def _flights_per_set(cfg: Any, responses: bool) -> int:
+    step_sets, sine_sets = _sets(cfg.signals.mode)
+    return step_sets if cfg.cost.kind == "mse" and not responses else step_sets + sine_sets
+
+
+def estimate_simulate(cfg: Any) -> Estimate:
+    """``kind: simulate``: one gain set, both tests, responses kept and written."""
+    samples = steps_of(cfg.simulation.t_f, cfg.simulation.dt) + 1
+    parts = evaluation_bytes(1, samples, cfg.signals.mode, cfg.cost.kind, responses=True)
+    parts["HDF5 write buffers"] = 2 * 3 * samples * 4 * _F8
+    flights = _flights_per_set(cfg, True)
+    return _done("simulate", parts, {"flight_steps": flights * samples,
+                                     "recorded_samples": flights * samples},
+                 _flight_drivers(cfg))
+
+
+def estimate_tune(cfg: Any) -> Estimate:
+    """``kind: tune``: the largest batch flown at once, plus the history (twice)."""
+    samples = steps_of(cfg.simulation.t_f, cfg.simulation.dt) + 1
+    n, kf = cfg.pso.particles, cfg.pso.steps
+    if cfg.optimizer == "de":
+        from quadswarm_cli.runners.tune import de_budget
+
+        pop, generations = de_budget(n, kf)
+        batch, rows, per_row, evaluations = pop, generations + 1, pop, pop * (generations + 1)
+    else:
+        batch, rows, per_row, evaluations = 2 * n, kf + 1, n, 2 * n + n * kf
+    parts = evaluation_bytes(batch, samples, cfg.signals.mode, cfg.cost.kind)
+    # positions (8) + costs (1) per particle, gbest (8) + cost + weights (3) per row; x 2
+    parts["history (K, N, 8) and its copy"] = 2 * rows * (per_row * 9 + 12) * _F8
+    flights = _flights_per_set(cfg, False)
+    drivers = [("pso.particles", n), ("pso.steps", kf), *_flight_drivers(cfg),
+               ("optimizer", cfg.optimizer)]
+    return _done("tune", parts, {"flight_steps": evaluations * flights * samples,
+                                 "recorded_samples": rows * per_row}, drivers)
+
+
+# --- swarms -------------------------------------------------------------------------------
+
+def estimate_swarm(cfg: Any) -> Estimate:
+    """``kind: swarm``: node plan over every step, records every ``output.every`` steps."""
+    steps = steps_of(cfg.simulation.t_f, cfg.simulation.dt)
+    n, m = cfg.agents.n, cfg.nodes.count
+    moving = len(cfg.nodes.moving)
+    every = cfg.output.every
+    recorded = math.floor(steps / every) + 2 if math.isfinite(steps) else math.inf
+    quad = cfg.agents.model == "quadcopter"
+    parts: dict[str, float] = {}
+    if cfg.nodes.waypoints is None:
+        # t, moving-node columns (f(t) per component, then stacked), the stacked
+        # (steps+1, M, 3) positions and the activity masks (bool) with their stack
+        parts["node plan (steps + 1, M, 3)"] = (steps + 1) * (
+            _F8 * (1 + 6 * moving + 3 * m) + 2 * m + _F8)
+    per_record = (3 * (3 if quad else 2) * n + 3 * m) * _F8 + n + m
+    parts["records (T, N, 3)"] = recorded * per_record
+    parts["metrics and HDF5 copies"] = 2 * recorded * (per_record + m * _F8) + (
+        METRICS_CHUNK_BYTES if n >= 2 else 0)
+    pairs = n * (n - 1) / 2
+    if cfg.communication_radius is not None:
+        parts["neighbour pairs (P, 2) int64"] = 3 * pairs * 2 * _F8
+    drivers = [("simulation.t_f", cfg.simulation.t_f), ("simulation.dt", cfg.simulation.dt),
+               ("output.every", every),
+               ("agents.count" if cfg.agents.random is not None else "agents.positions (N)", n),
+               ("nodes (M)", m)]
+    return _done("swarm", parts, {"flight_steps": n * steps, "pair_steps": pairs * steps,
+                                  "recorded_samples": recorded * n}, drivers)
+
+
+def _done(kind: str, parts: dict[str, float], work: dict[str, float],
+          drivers: list[tuple[str, Any]]) -> Estimate:
+    memory = BASELINE_BYTES + sum(parts.values())
+    return Estimate(kind=kind, memory=memory, parts=parts, work=work, drivers=tuple(drivers))
+
+
+#: one estimator per experiment kind
+ESTIMATORS: dict[str, Callable[[Any], Estimate]] = {
+    "simulate": estimate_simulate,
+    "tune": estimate_tune,
+    "swarm": estimate_swarm,
+}
+
+
+def estimate(cfg: Any) -> Estimate:
+    """The estimate of a validated config (any kind in :data:`ESTIMATORS`)."""
+    return ESTIMATORS[cfg.kind](cfg)
+
+
+# --- the limit ----------------------------------------------------------------------------
+
+_UNITS = {"": 1, "b": 1, "k": 10**3, "kb": 10**3, "kib": 2**10, "m": 10**6, "mb": 10**6,
+          "mib": 2**20, "g": 10**9, "gb": 10**9, "gib": 2**30, "t": 10**12, "tb": 10**12,
+          "tib": 2**40}
+
+
+def parse_size(text: str) -> float | None:
+    """``"8G"``, ``"512MiB"``, ``"2.5e9"`` -> bytes; ``"0"``/``"none"``/``"off"`` -> None
+    (no limit). Raises :class:`BudgetError` for anything else."""
+    s = str(text).strip().lower()
+    if s in ("0", "none", "off", "unlimited"):
+        return None
+    m = re.fullmatch(r"([0-9]*\.?[0-9]+(?:e[0-9]+)?)\s*([a-z]*)", s)
+    if not m or m.group(2) not in _UNITS:
+        raise BudgetError(f"memory limit {text!r:.60}: expected a size such as 8G, 512MiB or "
+                          "2.5e9 (bytes), or 'none'")
+    value = float(m.group(1)) * _UNITS[m.group(2)]
+    if not math.isfinite(value) or value <= 0:
+        raise BudgetError(f"memory limit {text!r:.60}: must be a positive size")
+    return value
+
+
+def available_memory() -> float | None:
+    """``MemAvailable`` of ``/proc/meminfo`` in bytes; None where it is not known."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return float(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return float(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def memory_limit(limit: float | str | None = None) -> tuple[float | None, str]:
+    """``(bytes or None, where it came from)``: the argument, ``$QUADSWARM_MAX_MEMORY``,
+    else the available memory."""
+    if limit is not None:
+        value = parse_size(limit) if isinstance(limit, str) else float(limit)
+        return value, "--max-memory"
+    env = os.environ.get(ENV_VAR)
+    if env is not None and env.strip():
+        return parse_size(env), f"${ENV_VAR}"
+    return available_memory(), "the memory available on this machine"
+
+
+def human(n: float) -> str:
+    """Bytes as ``"9.5 GiB"``."""
+    if not math.isfinite(n):
+        return "unboundedly many bytes"
+    for unit, size in (("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
+        if n >= size:
+            return f"{n / size:.1f} {unit}"
+    return f"{n:.0f} B"
+
+
+def check(cfg: Any, limit: float | str | None = None,
+          source: str | None = None) -> Estimate | None:
+    """Refuse (:class:`BudgetError`, exit 2) a run whose memory estimate exceeds the limit.
+
+    Returns the estimate when the run fits (or there is no limit); None for a kind
+    without an estimator.
+    """
+    if getattr(cfg, "kind", None) not in ESTIMATORS:
+        return None
+    est = estimate(cfg)
+    allowed, origin = memory_limit(limit)
+    if allowed is None or est.memory <= allowed:
+        return est
+    biggest = sorted(est.parts.items(), key=lambda kv: -kv[1])[:2]
+    where = f"{source}: " if source else ""
+    raise BudgetError(
+        f"{where}this {est.kind} run needs an estimated {human(est.memory)} of memory, more "
+        f"than the limit of {human(allowed)} ({origin}); driven by {blame(cfg, est)}; "
+        f"largest: {'; '.join(f'{k} {human(v)}' for k, v in biggest)}. Reduce those keys, "
+        f"or raise the limit with --max-memory or ${ENV_VAR}.")
+
+
+def blame(cfg: Any, est: Estimate) -> str:
+    """The driver keys that make the estimate large: each key whose default value alone
+    would shrink the arrays by 1.5x or more, largest factor first (all of them if none)."""
+    base = est.memory - BASELINE_BYTES
+    found: list[tuple[float, str]] = []
+    context: list[str] = []
+    for key, value in est.drivers:
+        section, _, name = key.partition(".")
+        holder = getattr(cfg, section, None) if name else None
+        info = type(holder).model_fields.get(name) if holder is not None else None
+        if info is None or info.is_required() or info.default is None:
+            context.append(f"{key} = {value}")  # no default to compare with: context
+            continue
+        if info.default == value:
+            continue
+        other = cfg.model_copy(update={section: holder.model_copy(update={name: info.default})})
+        smaller = estimate(other).memory - BASELINE_BYTES
+        factor = base / smaller if smaller > 0 else math.inf
+        if factor >= 1.5:
+            found.append((factor, f"{key} = {value} ({factor:.3g} times the arrays of its "
+                                  f"default {info.default})"))
+    if not found:
+        return ", ".join(f"{k} = {v}" for k, v in est.drivers)
+    return ", ".join([text for _, text in sorted(found, key=lambda f: -f[0])] + context)
