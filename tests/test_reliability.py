@@ -281,3 +281,314 @@ def test_budget_bounds_the_measured_peak(tmp_path, command, config, sets):
     est = budget.estimate(loader.load(CONFIGS / config, sets)).memory
     assert rss > 400 * 2**20  # well above the ~240 MiB baseline: a real test of the model
     assert rss <= est <= 2.5 * rss, (rss / 2**20, est / 2**20)
+
+
+# --- outputs: checked before computing -------------------------------------------------------
+
+SIM = CONFIGS / "thesis_gains.yaml"
+SHORT = ["--set", "simulation.t_f=0.2"]
+OUTPUT_CASES = [
+    # (--out relative to tmp_path or absolute, words of the message)
+    ("a_directory", "is a directory"),
+    ("/dev/null", "is a device"),
+    ("/sys/quadswarm-test.h5", "cannot write in /sys"),
+    ("/sys/no/such/dir/x.h5", "cannot write in /sys"),
+    ("a_file/x.h5", "exists and is not a directory"),
+]
+
+
+@pytest.mark.parametrize(("out", "words"), OUTPUT_CASES, ids=[o for o, _ in OUTPUT_CASES])
+@pytest.mark.parametrize("command", ["simulate", "tune", "swarm"])
+def test_unwritable_outputs_are_refused_before_computing(tmp_path, runner, monkeypatch, out,
+                                                         words, command):
+    import stat
+
+    (tmp_path / "a_directory").mkdir()
+    (tmp_path / "a_file").write_text("x")
+    config = {"simulate": SIM, "tune": CONFIGS / "pso_quick.yaml",
+              "swarm": CONFIGS / "formation.yaml"}[command]
+    called = []
+    monkeypatch.setattr("quadswarm_cli.config.budget.estimate",
+                        lambda cfg: called.append(cfg))  # would fail if it ran
+    target = out if out.startswith("/") else str(tmp_path / out)
+    _refused(invoke(runner, command, config, *SHORT, "--out", target, "-q"), words)
+    assert not called  # refused before the budget, before any flight
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_directory", "a_file"]
+    assert not any((tmp_path / "a_directory").iterdir())
+    assert stat.S_ISCHR(Path("/dev/null").stat().st_mode)
+
+
+def test_missing_directories_are_made_and_removed_on_refusal(tmp_path, runner, monkeypatch):
+    out = tmp_path / "a" / "b" / "s.h5"
+    monkeypatch.setenv("QUADSWARM_MAX_MEMORY", "1M")
+    _refused(invoke(runner, "simulate", SIM, *SHORT, "--out", out, "-q"), "needs an estimated")
+    assert not (tmp_path / "a").exists()
+    monkeypatch.delenv("QUADSWARM_MAX_MEMORY")
+    assert invoke(runner, "simulate", SIM, *SHORT, "--out", out, "-q").exit_code == 0
+    assert sorted(p.name for p in out.parent.iterdir()) == ["s.h5"]  # no lock, no temp
+
+
+def test_read_only_directory_is_refused(tmp_path, runner):
+    """A read-only tmpfs where this process may mount one (root), else a mode-0555
+    directory (which binds an unprivileged user)."""
+    import os
+    import subprocess
+
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    mounted = os.geteuid() == 0 and subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(ro)],
+        capture_output=True).returncode == 0
+    if not mounted:
+        ro.chmod(0o555)
+    try:
+        if not mounted and os.access(ro, os.W_OK):
+            pytest.skip("running as root without mount: neither read-only variant binds")
+        for command, config in (("simulate", SIM), ("tune", CONFIGS / "pso_quick.yaml")):
+            _refused(invoke(runner, command, config, *SHORT, "--out", ro / "x.h5", "-q"),
+                     f"cannot write in {ro}")
+        assert not any(ro.iterdir())
+    finally:
+        if mounted:
+            subprocess.run(["umount", str(ro)], check=True)
+        else:
+            ro.chmod(0o755)
+
+
+# --- outputs: one writer at a time -----------------------------------------------------------
+
+def _dead_pid() -> int:
+    import subprocess
+    import sys
+
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait()
+    return p.pid
+
+
+def test_stale_lock_and_dead_writers_temps_are_taken_over(tmp_path, runner):
+    import json
+    import socket
+
+    out = tmp_path / "s.h5"
+    pid = _dead_pid()
+    lock = tmp_path / "s.h5.lock"
+    lock.write_text(json.dumps({"pid": pid, "host": socket.gethostname(), "token": "x"}))
+    garbage = tmp_path / f".s.h5.{pid}.deadbeef.tmp"
+    garbage.write_bytes(b"half a file")
+    assert invoke(runner, "simulate", SIM, *SHORT, "--out", out, "-q").exit_code == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.h5"]
+
+
+def test_a_live_or_foreign_lock_refuses_a_second_writer(tmp_path, runner):
+    import json
+    import os
+    import socket
+
+    out = tmp_path / "s.h5"
+    lock = tmp_path / "s.h5.lock"
+    for info in ({"pid": os.getppid(), "host": socket.gethostname(), "token": "x"},
+                 {"pid": 1, "host": "another-machine", "token": "y"}):
+        lock.write_text(json.dumps(info))
+        text = _refused(invoke(runner, "simulate", SIM, *SHORT, "--out", out, "-q"),
+                        "another quadswarm run is writing this output",
+                        f"process {info['pid']} on {info['host']}", f"delete {lock}")
+        assert lock.read_text() == json.dumps(info)  # not ours: untouched
+        assert not out.exists(), text
+
+
+def test_locks_are_released_when_a_run_fails(tmp_path):
+    from quadswarm_cli.results import outputs
+
+    out = tmp_path / "s.h5"
+
+    @outputs.writes_output("out")
+    def failing(out: Path) -> None:
+        assert outputs.lock_path(out).exists()
+        raise RuntimeError("boom")
+
+    with pytest.raises(RuntimeError):
+        failing(out)
+    assert not any(tmp_path.iterdir())
+    # our own lock is not taken over by a nested writer of the same output
+    with outputs.output_lock(out), pytest.raises(Exception, match="another quadswarm run"):
+        with outputs.output_lock(out):
+            pass
+    assert not any(tmp_path.iterdir())
+
+
+def test_temp_names_are_unique_per_process_and_call():
+    import os
+
+    from quadswarm_cli.results import outputs
+
+    names = {outputs.temp_name("x.h5") for _ in range(1000)}
+    assert len(names) == 1000 and all(f".x.h5.{os.getpid()}." in n for n in names)
+
+
+def _quadswarm() -> str:
+    import sys
+
+    return str(Path(sys.executable).with_name("quadswarm"))
+
+
+@pytest.mark.slow
+def test_two_concurrent_writers_of_one_output(tmp_path):
+    """The second tune of one --out is refused while the first runs; after the first is
+    killed (-9), its stale lock is taken over by --resume, which ends as an uninterrupted
+    run does."""
+    import os
+    import signal
+    import subprocess
+
+    from tests.h5compare import assert_same, contents
+
+    sets = ["--set", "pso.steps=60", "--set", "simulation.t_f=2"]
+    args = [_quadswarm(), "tune", str(CONFIGS / "pso_quick.yaml"), *sets, "-q"]
+    out = tmp_path / "c.h5"
+    first = subprocess.Popen([*args, "--out", str(out)], stderr=subprocess.PIPE)
+    partial = tmp_path / "c.h5.partial"
+    deadline = time.monotonic() + 120
+    while not partial.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    second = subprocess.run([*args, "--out", str(out), "--fresh"], capture_output=True,
+                            text=True)
+    assert second.returncode == 2, second.stderr
+    assert "another quadswarm run is writing this output" in second.stderr
+    assert f"process {first.pid}" in second.stderr and "Traceback" not in second.stderr
+    os.kill(first.pid, signal.SIGKILL)
+    first.wait()
+    first.stderr.close()
+    assert not out.exists(), "the first run finished before the second started"
+    assert (tmp_path / "c.h5.lock").exists()  # left by the killed writer
+    resumed = subprocess.run([*args, "--out", str(out), "--resume"], capture_output=True,
+                             text=True)
+    assert resumed.returncode == 0, resumed.stderr
+    full = tmp_path / "full.h5"
+    subprocess.run([*args, "--out", str(full)], check=True)
+    assert_same(contents(full), contents(out))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.h5", "full.h5"]
+
+
+# --- outputs: write failures (a full disk) ---------------------------------------------------
+
+def _limited(limit: int, args: list[str], cwd: Path):
+    """Run with the file-size limit ``limit`` bytes: writes beyond it fail with EFBIG,
+    as on a full disk (SIGXFSZ ignored, as a shell with ``ulimit -f`` leaves it)."""
+    import resource
+    import signal
+    import subprocess
+
+    def limit_files() -> None:
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    return subprocess.run(args, cwd=cwd, capture_output=True, text=True,
+                          preexec_fn=limit_files)
+
+
+def _leftovers(directory: Path) -> list[str]:
+    return sorted(p.name for p in directory.iterdir()
+                  if p.name.endswith((".tmp", ".lock")))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("limit", [19_500, 300_000], ids=["in-a-checkpoint", "final-file"])
+def test_full_disk_during_tune_stops_cleanly_and_resumes(tmp_path, limit):
+    from quadswarm_cli.results import tune_file
+    from tests.h5compare import assert_same, contents
+
+    args = [_quadswarm(), "tune", str(CONFIGS / "pso_quick.yaml"), "-q"]
+    out = tmp_path / "t.h5"
+    r = _limited(limit, [*args, "--out", str(out)], tmp_path)
+    assert r.returncode == 2, (r.returncode, r.stderr[-2000:])  # not 139 (segfault)
+    assert "Traceback" not in r.stderr and "Exception ignored" not in r.stderr
+    assert "writing failed" in r.stderr and "EFBIG" in r.stderr and "--resume" in r.stderr
+    assert not out.exists() and _leftovers(tmp_path) == []
+    rec = tune_file.read_checkpoint(tune_file.partial_path(out))  # intact, consistent
+    assert rec.history["positions"].shape[0] >= 1
+    resumed = _limited(2**30, [*args, "--out", str(out), "--resume"], tmp_path)
+    assert resumed.returncode == 0, resumed.stderr
+    full = tmp_path / "full.h5"
+    assert _limited(2**30, [*args, "--out", str(full)], tmp_path).returncode == 0
+    assert_same(contents(full), contents(out))
+    assert _leftovers(tmp_path) == []
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("command", ["simulate", "swarm"])
+def test_full_disk_during_simulate_or_swarm_leaves_nothing(tmp_path, command):
+    config = SIM if command == "simulate" else CONFIGS / "formation.yaml"
+    out = tmp_path / "o.h5"
+    out.write_bytes(b"the previous result")
+    r = _limited(20_000, [_quadswarm(), command, str(config), "--set", "simulation.t_f=2",
+                          "--out", str(out), "-q"], tmp_path)
+    assert r.returncode == 2, (r.returncode, r.stderr[-2000:])
+    assert "Traceback" not in r.stderr and "EFBIG" in r.stderr
+    assert "its previous version is intact" in r.stderr
+    assert out.read_bytes() == b"the previous result" and _leftovers(tmp_path) == []
+
+
+@pytest.mark.slow
+def test_full_tmpfs_during_tune(tmp_path):
+    """ENOSPC itself, on a 300 kB tmpfs where this process may mount one (root)."""
+    import os
+    import subprocess
+
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    if os.geteuid() != 0 or subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", "size=300k", "tmpfs", str(disk)],
+            capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a tmpfs here (the RLIMIT_FSIZE cases cover full disks)")
+    try:
+        out = disk / "t.h5"
+        args = [_quadswarm(), "tune", str(CONFIGS / "pso_quick.yaml"), "--out", str(out), "-q"]
+        r = subprocess.run(args, capture_output=True, text=True)
+        assert r.returncode == 2, (r.returncode, r.stderr[-2000:])
+        assert "the disk is full (ENOSPC)" in r.stderr and "--resume" in r.stderr
+        assert "Traceback" not in r.stderr and _leftovers(disk) == []
+        assert sorted(p.name for p in disk.iterdir()) == ["t.h5.partial"]
+    finally:
+        subprocess.run(["umount", str(disk)], check=True)
+
+
+def test_a_failed_block_leaves_the_previous_file(tmp_path):
+    import h5py
+
+    from quadswarm_cli.results.hdf5 import atomic_h5
+
+    out = tmp_path / "x.h5"
+    with atomic_h5(out) as f:
+        f.attrs["v"] = 1
+    with pytest.raises(RuntimeError), atomic_h5(out) as f:
+        f.attrs["v"] = 2
+        raise RuntimeError("half-way")
+    with h5py.File(out) as f:
+        assert f.attrs["v"] == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.h5"]
+
+
+def test_sweep_outputs_are_checked_and_locked(tmp_path, runner):
+    import json
+    import os
+    import socket
+
+    sweep = _write(tmp_path, f"base: {CONFIGS / 'pso_quick.yaml'}\n"
+                   "set: {simulation.t_f: 0.05, pso.particles: 2, pso.steps: 1}\n",
+                   name="sw.yaml")
+    (tmp_path / "a_file").write_text("x")
+    _refused(invoke(runner, "sweep", sweep, "--sync", "--out-dir", tmp_path / "a_file", "-q"),
+             "exists and is not a directory")
+    _refused(invoke(runner, "sweep", sweep, "--sync", "--out-dir", "/sys/sweeps", "-q"),
+             "cannot write in /sys")
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    lock = runs / ".quadswarm.lock"
+    lock.write_text(json.dumps({"pid": os.getppid(), "host": socket.gethostname(), "t": 1}))
+    _refused(invoke(runner, "sweep", sweep, "--sync", "--out-dir", runs, "-q"),
+             "another quadswarm run is writing this output")
+    assert sorted(p.name for p in runs.iterdir()) == [".quadswarm.lock"]
+    lock.unlink()
+    assert invoke(runner, "sweep", sweep, "--sync", "--out-dir", runs, "-q").exit_code == 0
+    assert not lock.exists() and _leftovers(runs) == []

@@ -4,7 +4,8 @@ This package is the only user of h5py. Every file has root attributes
 ``kind``, ``config`` (normalised YAML), ``quadswarm_version``, ``created``
 (ISO 8601) and ``elapsed_s``; the rest depends on ``kind`` (see README).
 A file is written under a temporary name and renamed when complete, so a
-file at its final name is always complete.
+file at its final name is always complete (:func:`atomic_h5`; the output
+checks, locks and write-failure messages are in :mod:`.outputs`).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import numpy as np
 
 from quadswarm_cli import __version__
 from quadswarm_cli.errors import ResultFileError
+from quadswarm_cli.results import outputs
 
 KINDS = ("simulate", "tune", "swarm")
 
@@ -32,17 +34,63 @@ def now_iso() -> str:
 
 @contextlib.contextmanager
 def atomic_h5(path: str | Path) -> Iterator[h5py.File]:
-    """Open ``<path>.tmp`` for writing; rename to ``path`` only if the block succeeds."""
+    """Build an HDF5 file in memory; write it to ``path`` only if the block succeeds.
+
+    The file is composed with HDF5's in-memory driver, closed, and its image
+    written with plain ``os.write`` to a temporary name unique to this process,
+    ``fsync``-ed and renamed over ``path``. HDF5 never writes to the disk
+    itself, so a full disk cannot leave it with dirty buffers (the cascade of
+    errors and the segmentation fault that followed), and a failure of any
+    kind leaves ``path`` as it was and no temporary file. A write that fails
+    for lack of space, quota, a read-only file system, permissions or a
+    file-size limit raises :class:`~quadswarm_cli.errors.OutputError` saying
+    that the previous ``path`` (a complete file or checkpoint) is intact and
+    how to resume.
+    """
     final = Path(path)
-    final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = final.with_name(final.name + ".tmp")
+    f = h5py.File(f"{final.name}.{id(final)}", "w", driver="core", backing_store=False)
     try:
-        with h5py.File(tmp, "w") as f:
-            yield f
+        yield f
+        f.flush()
+        image = f.id.get_file_image()
+    finally:
+        f.close()
+    try:
+        write_bytes_atomically(final, image)
+    except OSError as exc:
+        raise outputs.write_failure(final, exc, _resume_hint(final)) from None
+
+
+def write_bytes_atomically(final: Path, data: bytes) -> None:
+    """``data`` to a unique temporary file beside ``final``, fsync-ed, renamed to ``final``;
+    the temporary file is removed whatever happens."""
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = final.with_name(outputs.temp_name(final.name))
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(fd, view):]
+            os.fsync(fd)
+        finally:
+            os.close(fd)
         os.replace(tmp, final)
     finally:
-        if tmp.exists():
+        with contextlib.suppress(OSError):
             tmp.unlink()
+
+
+def _resume_hint(final: Path) -> str | None:
+    """How to continue after a failed write of ``final`` (a checkpoint convention)."""
+    if final.name.endswith(".partial") and final.exists():
+        return (f"the checkpoint {final} still holds the last finished step: make room and "
+                "continue with the same command and --resume")
+    partial = final.with_name(final.name + ".partial")
+    if partial.exists():
+        return (f"the checkpoint {partial} holds the finished run: make room and continue "
+                "with the same command and --resume")
+    return None
 
 
 def write_header(f: h5py.File, kind: str, config_yaml: str, **attrs: Any) -> None:

@@ -11,6 +11,7 @@ import numpy as np
 from quadswarm_cli.config import budget
 from quadswarm_cli.config.experiments import SimulateConfig, cost_of, setup_of
 from quadswarm_cli.results.hdf5 import atomic_h5, write_header, write_response
+from quadswarm_cli.results.outputs import writes_output
 from quadswarm_cli.tuning.cost import Evaluation, evaluate
 
 
@@ -41,6 +42,7 @@ def write_responses(group, ev: Evaluation, j: int = 0) -> None:
         write_response(group.create_group(test), time_, y[:, j], u[:, j], yd[:, 0])
 
 
+@writes_output("out")
 def run_simulate(cfg: SimulateConfig, config_yaml: str, out: Path) -> SimulateOutcome:
     """Fly ``cfg.gains``, write ``out`` atomically, return the evaluation."""
     budget.check(cfg)

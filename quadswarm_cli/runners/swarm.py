@@ -15,6 +15,7 @@ from quadswarm_cli.config.experiments import vehicle_of
 from quadswarm_cli.config.swarm import SwarmConfig, apf_gains, initial_positions
 from quadswarm_cli.errors import ResultFileError
 from quadswarm_cli.results.hdf5 import atomic_h5, open_result, write_header
+from quadswarm_cli.results.outputs import writes_output
 from quadswarm_cli.swarm.expressions import compile_expression
 from quadswarm_cli.swarm.metrics import SwarmMetrics, swarm_metrics
 from quadswarm_cli.swarm.simulate import NodePlan, SwarmResult, SwarmSetup, simulate_swarm
@@ -179,6 +180,7 @@ def check_expectations(cfg: SwarmConfig, summary: dict) -> list[Check]:
     return checks
 
 
+@writes_output("out")
 def run_swarm(cfg: SwarmConfig, config_yaml: str, out: Path,
               on_progress: Callable[[int, int], None] | None = None) -> SwarmOutcome:
     """Simulate, measure, check and write one swarm run."""

@@ -19,6 +19,7 @@ from typing import Any, Literal
 
 from quadswarm_cli.config import budget
 from quadswarm_cli.errors import ConfigError
+from quadswarm_cli.results.outputs import writes_output
 from quadswarm_cli.sweep import files
 from quadswarm_cli.sweep.aggregate import write_sweep_summary
 from quadswarm_cli.sweep.engine import Engine, EngineName, SyncEngine, open_engine
@@ -110,6 +111,7 @@ def _finish_row(row: IndexRow, result: RunResult) -> None:
     row.set_worker(result.worker)
 
 
+@writes_output("sweep_dir", directory=True)
 def run_sweep(
     plan: SweepPlan,
     sweep_dir: Path,

@@ -16,6 +16,7 @@ from quadswarm_cli.errors import ConfigError, ResultFileError
 from quadswarm_cli.report import thesis
 from quadswarm_cli.results import tune_file
 from quadswarm_cli.results.hdf5 import now_iso
+from quadswarm_cli.results.outputs import writes_output
 from quadswarm_cli.runners.simulate import write_cost, write_responses
 from quadswarm_cli.tuning import pso
 from quadswarm_cli.tuning.cost import CostSettings, Evaluation, FlightSetup, evaluate
@@ -64,6 +65,7 @@ def _append(history: dict[str, np.ndarray], s: pso.PSOState, kf: int) -> dict[st
     return {k: np.concatenate([history[k], row[k]]) for k in history}
 
 
+@writes_output("out")
 def run_tune(
     cfg: TuneConfig,
     config_yaml: str,

@@ -1,0 +1,292 @@
+"""Output paths that cannot lose work or harm the system.
+
+Every writer of a result goes through three mechanisms:
+
+* :func:`check_output` before computing: the parent directory exists (or is
+  made) and a file can be created in it; the target is absent or a regular
+  file (never a directory, a device, a FIFO or a socket);
+* :func:`output_lock`: ``<out>.lock`` created with ``O_EXCL`` and holding
+  ``pid``, host and a random token while the run lasts, so a second writer of
+  the same output is refused (exit 2). A lock whose process is dead (same
+  host) is stale and taken over; so are the temporary files it left;
+* :func:`temp_name` and :func:`write_failure`: temporary files are unique per
+  process (``.<name>.<pid>.<random>.tmp``, renamed over the target when
+  complete) and a failed write (disk full, quota, read-only, permission, file
+  too large) becomes an :class:`~quadswarm_cli.errors.OutputError` saying what
+  happened, that the previous file is intact, and how to resume.
+
+:func:`writes_output` wraps a runner with the first two (one line per runner).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import functools
+import inspect
+import json
+import os
+import re
+import secrets
+import socket
+import stat
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any, TypeVar
+
+from quadswarm_cli.errors import OutputError
+
+LOCK_SUFFIX = ".lock"
+DIR_LOCK_NAME = ".quadswarm"
+#: an unreadable (empty) lock file older than this, s, is stale
+UNREADABLE_STALE_S = 60.0
+_TEMP = re.compile(r"^\.(?P<name>.+)\.(?P<pid>[0-9]+)\.[0-9a-f]+\.tmp$")
+#: errno values of a failed write that are the disk's or the permissions' fault
+WRITE_ERRNOS = {errno.ENOSPC: "the disk is full", errno.EDQUOT: "the disk quota is exceeded",
+                errno.EROFS: "the file system is read-only", errno.EACCES: "permission denied",
+                errno.EPERM: "operation not permitted", errno.EFBIG: "the file is too large "
+                "for this file system or the process's file-size limit"}
+#: the same failures as HDF5 words them (h5py does not always carry the errno)
+_WRITE_WORDS = {"no space left": errno.ENOSPC, "quota": errno.EDQUOT,
+                "read-only": errno.EROFS, "permission denied": errno.EACCES,
+                "file too large": errno.EFBIG}
+_HELD: dict[str, str] = {}  # lock path -> token, the locks this process holds
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+# --- before computing --------------------------------------------------------------------
+
+def check_output(path: str | Path) -> Path:
+    """Refuse, before any computation, an output that could not be written.
+
+    The target must be absent or a regular file; its directory must exist or be
+    creatable, and writable (nothing is created here). Raises :class:`OutputError`.
+    """
+    p = Path(path)
+    if p.name in ("", ".", ".."):
+        raise OutputError(f"{p}: not a file name")
+    if p.exists():
+        mode = os.stat(p).st_mode
+        if stat.S_ISDIR(mode):
+            raise OutputError(f"{p}: is a directory; give a file name, e.g. {p / 'run.h5'}")
+        if not stat.S_ISREG(mode):
+            raise OutputError(f"{p}: is a device, FIFO or socket, not a regular file; "
+                              "quadswarm writes only regular files")
+    check_output_dir(p.parent)
+    return p
+
+
+def check_output_dir(directory: str | Path) -> Path:
+    """The directory exists or can be made, and a file can be created in it: its nearest
+    existing ancestor is a directory in which this process can create a file."""
+    d = Path(directory)
+    probe_in = d
+    while not probe_in.exists():
+        if probe_in.parent == probe_in:
+            break
+        probe_in = probe_in.parent
+    if not probe_in.is_dir():
+        raise OutputError(f"{d}: {probe_in} exists and is not a directory")
+    probe = probe_in / temp_name("probe")
+    try:
+        fd = os.open(probe, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600)
+    except OSError as exc:
+        raise OutputError(f"{d}: cannot write in {probe_in}: {_reason(exc)}") from None
+    os.close(fd)
+    os.unlink(probe)
+    return d
+
+
+def make_dirs(directory: Path) -> list[Path]:
+    """``mkdir -p``; returns the directories it created, outermost first."""
+    made = []
+    for d in reversed([directory, *directory.parents]):
+        if not d.exists():
+            try:
+                d.mkdir()
+            except FileExistsError:
+                continue
+            except OSError as exc:
+                raise OutputError(f"{d}: cannot create the directory: {_reason(exc)}") from None
+            made.append(d)
+    return made
+
+
+# --- temporary names and failed writes ---------------------------------------------------
+
+def temp_name(name: str) -> str:
+    """A hidden temporary name for ``name``, unique to this process and call."""
+    return f".{name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
+
+
+def write_errno(exc: BaseException) -> int | None:
+    """The errno of a failed write (from the exception or, for HDF5, its words)."""
+    code = getattr(exc, "errno", None)
+    if code in WRITE_ERRNOS:
+        return code
+    text = str(exc).lower()
+    return next((c for words, c in _WRITE_WORDS.items() if words in text), None)
+
+
+def write_failure(path: Path, exc: BaseException, resume: str | None = None) -> OutputError:
+    """The message for a write of ``path`` that failed: what happened, what is intact, what
+    to do. ``resume`` says how to continue (default: run again)."""
+    code = write_errno(exc)
+    what = WRITE_ERRNOS.get(code, str(exc) or type(exc).__name__)
+    name = errno.errorcode.get(code, "") if code else ""
+    kept = "its previous version is intact" if path.exists() else "nothing was written there"
+    todo = resume or "make room (or fix the permissions) and run the command again"
+    return OutputError(f"{path}: writing failed: {what}{f' ({name})' if name else ''}; "
+                       f"{kept} and no temporary file is left; {todo}")
+
+
+def _reason(exc: OSError) -> str:
+    return WRITE_ERRNOS.get(exc.errno, exc.strerror or str(exc))
+
+
+# --- one writer per output ---------------------------------------------------------------
+
+def lock_path(path: str | Path) -> Path:
+    """``<out>.lock``."""
+    p = Path(path)
+    return p.with_name(p.name + LOCK_SUFFIX)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _read(lock: Path) -> dict[str, Any] | None:
+    try:
+        info = json.loads(lock.read_text(encoding="utf-8"))
+        return info if isinstance(info, dict) else {}
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError):
+        return {}  # unreadable or half-written: judged by its age below
+
+
+def _stale(lock: Path, info: dict[str, Any]) -> bool:
+    """The lock's writer is gone: same host and a dead pid (or our pid, not held by us);
+    or the lock is unreadable (its writer died between creating and filling it) and
+    older than :data:`UNREADABLE_STALE_S`."""
+    if not info:
+        with contextlib.suppress(OSError):
+            return time.time() - lock.stat().st_mtime > UNREADABLE_STALE_S
+        return False
+    if info.get("host") != socket.gethostname():
+        return False  # cannot tell on another host: the user decides
+    pid = info.get("pid")
+    if not isinstance(pid, int):
+        return False
+    if pid == os.getpid():
+        return _HELD.get(str(lock)) != info.get("token")
+    return not _alive(pid)
+
+
+@contextlib.contextmanager
+def output_lock(path: str | Path) -> Iterator[Path]:
+    """Hold ``<out>.lock`` while the block runs; refuse (:class:`OutputError`) if another
+    live process holds it. Stale locks, and temporary files left by dead writers, are
+    removed."""
+    lock = lock_path(path)
+    token = secrets.token_hex(8)
+    info = {"pid": os.getpid(), "host": socket.gethostname(), "token": token}
+    for _ in range(3):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            held = _read(lock)
+            if held is None:
+                continue  # released meanwhile: try again
+            if _stale(lock, held):
+                _break(lock, held)
+                continue
+            who = (f"process {held.get('pid')} on {held.get('host')}" if held
+                   else "another process")
+            raise OutputError(
+                f"{path}: another quadswarm run is writing this output ({who} holds "
+                f"{lock}); wait for it to finish, or choose another --out. If no such run "
+                f"exists, delete {lock}.") from None
+        except OSError as exc:
+            raise OutputError(f"{lock}: cannot create the lock file: {_reason(exc)}") from None
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(info, fh)
+        break
+    else:
+        raise OutputError(f"{path}: could not take {lock} (contended); try again")
+    _HELD[str(lock)] = token
+    try:
+        remove_dead_temps(Path(path))
+        yield lock
+    finally:
+        _HELD.pop(str(lock), None)
+        with contextlib.suppress(OSError):
+            if (_read(lock) or {}).get("token") == token:
+                lock.unlink()
+
+
+def _break(lock: Path, seen: dict[str, Any]) -> None:
+    """Remove a stale lock, unless it was replaced by a live one since it was read."""
+    aside = lock.with_name(temp_name(lock.name))
+    try:
+        os.rename(lock, aside)
+    except FileNotFoundError:
+        return
+    if _read(aside) != seen:  # a fresh lock was taken in between: put it back
+        with contextlib.suppress(OSError):
+            os.link(aside, lock)
+    with contextlib.suppress(OSError):
+        os.unlink(aside)
+
+
+def remove_dead_temps(path: Path) -> list[Path]:
+    """Delete ``.<name>*.<pid>.<rand>.tmp`` beside ``path`` whose process is dead."""
+    removed = []
+    with contextlib.suppress(OSError):
+        for entry in path.parent.iterdir():
+            m = _TEMP.match(entry.name)
+            if m and m["name"].startswith(path.name) and not _alive(int(m["pid"])):
+                with contextlib.suppress(OSError):
+                    entry.unlink()
+                    removed.append(entry)
+    return removed
+
+
+def writes_output(arg: str = "out", *, directory: bool = False) -> Callable[[F], F]:
+    """Decorate a runner whose argument ``arg`` is its output: check the path before the
+    runner starts and hold its lock while it runs (``directory=True``: ``arg`` is an
+    output directory, locked as ``<dir>/.quadswarm.lock``)."""
+
+    def decorate(fn: F) -> F:
+        signature = inspect.signature(fn)
+
+        @functools.wraps(fn)
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            target = Path(signature.bind(*args, **kwargs).arguments[arg])
+            if directory:
+                check_output_dir(target)
+                locked = target / DIR_LOCK_NAME
+            else:
+                locked = check_output(target)
+            made = make_dirs(locked.parent)
+            try:
+                with output_lock(locked):
+                    return fn(*args, **kwargs)
+            except BaseException:
+                for d in reversed(made):  # a refused or failed run leaves no empty directory
+                    with contextlib.suppress(OSError):
+                        d.rmdir()
+                raise
+
+        return wrapper  # type: ignore[return-value]
+
+    return decorate
