@@ -592,3 +592,106 @@ def test_sweep_outputs_are_checked_and_locked(tmp_path, runner):
     lock.unlink()
     assert invoke(runner, "sweep", sweep, "--sync", "--out-dir", runs, "-q").exit_code == 0
     assert not lock.exists() and _leftovers(runs) == []
+
+
+# --- checkpoints are checked before resuming -------------------------------------------------
+
+SMALL_TUNE = """kind: tune
+pso: {particles: 4, steps: 8}
+simulation: {t_f: 0.3}
+seed: 3
+"""
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    """``(config file, partial file)`` of a run stopped after step 3 of 8."""
+    from quadswarm_cli.config.loader import normalized_yaml
+    from quadswarm_cli.runners.tune import run_tune
+
+    d = tmp_path_factory.mktemp("ckpt")
+    cfg_path = _write(d, SMALL_TUNE, name="small.yaml")
+    cfg = loader.load(cfg_path)
+
+    def stop(k, *_):
+        if k == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_tune(cfg, normalized_yaml(cfg), d / "cut.h5", on_step=stop)
+    return cfg_path, d / "cut.h5.partial"
+
+
+def _set_attr(group, name, value):
+    group.attrs[name] = value
+
+
+def _replace(f, name, data):
+    del f[name]
+    f.create_dataset(name, data=data)
+
+
+DAMAGES = [
+    # (what, edit of the h5py file, words the message must hold)
+    ("dataset deleted", lambda f: f.__delitem__("pso/costs"), "missing datasets ['costs']"),
+    ("state deleted", lambda f: f.__delitem__("checkpoint/v"), "missing datasets ['v']"),
+    ("group deleted", lambda f: f.__delitem__("checkpoint"), "group /checkpoint is missing"),
+    ("step counter edited", lambda f: _replace(f, "checkpoint/k", 7), "/checkpoint/k = 7"),
+    ("step counter negative", lambda f: _replace(f, "checkpoint/k", -1), "/checkpoint/k = -1"),
+    ("rows dropped", lambda f: [_replace(f, f"pso/{n}", f[f"pso/{n}"][:2]) for n in
+                                ("positions", "costs", "gbest", "gbest_cost", "weights")],
+     "does not match the history's 2 rows"),
+    ("one history shorter", lambda f: _replace(f, "pso/gbest", f["pso/gbest"][:2]),
+     "/pso/gbest has shape (2, 8), expected (4, 8)"),
+    ("state shape", lambda f: _replace(f, "checkpoint/x", f["checkpoint/x"][:2]),
+     "v must have shape (2, 8)"),
+    ("evaluations edited", lambda f: _replace(f, "checkpoint/evaluations", 999),
+     "/checkpoint/evaluations = 999"),
+    ("NaN in history", lambda f: _replace(f, "pso/costs", f["pso/costs"][...] * float("nan")),
+     "/pso/costs holds values that are not finite"),
+    ("swarm edited", lambda f: _replace(f, "checkpoint/x", f["checkpoint/x"][...] + 1e-9),
+     "last row of /pso/positions differs"),
+    ("rng state garbage", lambda f: _set_attr(f["checkpoint"], "rng_state", "{oops"),
+     "unreadable value"),
+    ("rng state wrong", lambda f: _set_attr(f["checkpoint"], "rng_state",
+                                            '{"bit_generator": "PCG64", "state": 3}'),
+     "'rng_state' is not a valid RNG state"),
+    ("attribute deleted", lambda f: f.attrs.__delitem__("evaluations"),
+     "root attribute 'evaluations' is missing"),
+    ("strings for numbers", lambda f: _replace(f, "pso/weights", [["a", "b", "c"]] * 4),
+     "/pso/weights"),
+]
+
+
+@pytest.mark.parametrize(("what", "damage", "words"), DAMAGES, ids=[d[0] for d in DAMAGES])
+def test_damaged_checkpoint_is_refused_before_resuming(tmp_path, runner, checkpoint, what,
+                                                       damage, words):
+    import shutil
+
+    import h5py
+
+    cfg_path, partial = checkpoint
+    out = tmp_path / "cut.h5"
+    mine = tmp_path / "cut.h5.partial"
+    shutil.copy(partial, mine)
+    with h5py.File(mine, "a") as f:
+        damage(f)
+    before = mine.read_bytes()
+    _refused(invoke(runner, "tune", cfg_path, "--out", out, "--resume", "-q"),
+             "cannot resume: the checkpoint is damaged", words, "--fresh")
+    assert mine.read_bytes() == before and not out.exists()
+    assert _leftovers(tmp_path) == []
+
+
+def test_truncated_checkpoint_is_refused_and_intact_one_resumes(tmp_path, runner, checkpoint):
+    import shutil
+
+    cfg_path, partial = checkpoint
+    mine = tmp_path / "cut.h5.partial"
+    mine.write_bytes(partial.read_bytes()[: partial.stat().st_size // 2])
+    _refused(invoke(runner, "tune", cfg_path, "--out", tmp_path / "cut.h5", "--resume"),
+             "not a readable HDF5 file")
+    shutil.copy(partial, mine)
+    r = invoke(runner, "tune", cfg_path, "--out", tmp_path / "cut.h5", "--resume", "-q")
+    assert r.exit_code == 0, r.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cut.h5"]

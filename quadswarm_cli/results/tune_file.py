@@ -85,23 +85,127 @@ def write(path: Path, rec: TuneRecord, partial: bool) -> None:
 
 
 def read_checkpoint(path: Path) -> TuneRecord:
-    """Read a ``.partial`` checkpoint back (for ``--resume``)."""
-    with open_result(path, ("tune",), partial_ok=True) as f:
-        if "checkpoint" not in f:
-            from quadswarm_cli.errors import ResultFileError
+    """Read a ``.partial`` checkpoint back (for ``--resume``), checked for consistency.
 
-            raise ResultFileError(f"{path}: no checkpoint in this file; cannot resume")
-        opt = str(f.attrs["optimizer"])
+    Before anything resumes from it, the file must hold every attribute and
+    dataset a checkpoint has, with consistent shapes (``K`` rows of ``N``
+    particles in 8 dimensions, ``N`` = the config's ``pso.particles``); the step
+    counter must match the history (``k = K - 1 <= kf``, ``evaluations = 2N + kN``)
+    and the history's last row the saved swarm; every number must be finite; the
+    RNG state must be one numpy's PCG64 accepts. Anything else raises
+    :class:`ResultFileError` (exit 2) naming the attribute or dataset, and the
+    file is left as it is.
+    """
+    with open_result(path, ("tune",), partial_ok=True) as f:
+        try:
+            rec = _read_record(f)
+        except _Damaged as exc:
+            raise _damaged(path, str(exc)) from None
+    problem = checkpoint_problem(rec)
+    if problem:
+        raise _damaged(path, problem)
+    return rec
+
+
+class _Damaged(Exception):
+    pass
+
+
+def _damaged(path: Path, problem: str):
+    from quadswarm_cli.errors import ResultFileError, clip
+
+    return ResultFileError(f"{path}: cannot resume: the checkpoint is damaged: {clip(problem)}. "
+                           "Discard it and start again with --fresh.")
+
+
+_ROOT_ATTRS = ("config", "seed", "optimizer", "started", "elapsed_s", "evaluations",
+               "simulations", "sessions")
+_STATE = ("k", "x", "v", "cost", "pbest", "pbest_cost", "gbest", "gbest_cost", "evaluations")
+
+
+def _read_record(f) -> TuneRecord:
+    for name in _ROOT_ATTRS:
+        if name not in f.attrs:
+            raise _Damaged(f"root attribute {name!r} is missing")
+    opt = str(f.attrs["optimizer"])
+    if opt != "pso":
+        raise _Damaged(f"optimizer {opt!r}: only pso runs are checkpointed")
+    for group, names in ((opt, HISTORY), ("checkpoint", _STATE)):
+        if group not in f:
+            raise _Damaged(f"group /{group} is missing")
+        have = set(f[group])
+        missing, extra = sorted(set(names) - have), sorted(have - set(names))
+        if missing or extra:
+            raise _Damaged(f"/{group}: missing datasets {missing}, unexpected {extra}")
+    if "rng_state" not in f["checkpoint"].attrs:
+        raise _Damaged("/checkpoint attribute 'rng_state' is missing")
+    try:
+        rng_state = json.loads(f["checkpoint"].attrs["rng_state"])
         return TuneRecord(
             config_yaml=str(f.attrs["config"]),
             seed=int(f.attrs["seed"]),
             optimizer=opt,
-            history={k: f[opt][k][...] for k in f[opt]},
+            history={k: f[opt][k][...] for k in HISTORY},
             started=str(f.attrs["started"]),
             elapsed_s=float(f.attrs["elapsed_s"]),
             evaluations=int(f.attrs["evaluations"]),
             simulations=int(f.attrs["simulations"]),
             sessions=int(f.attrs["sessions"]),
-            checkpoint={k: f["checkpoint"][k][...] for k in f["checkpoint"]},
-            rng_state=json.loads(f["checkpoint"].attrs["rng_state"]),
+            checkpoint={k: f["checkpoint"][k][...] for k in _STATE},
+            rng_state=rng_state,
         )
+    except (ValueError, TypeError, OSError) as exc:
+        raise _Damaged(f"unreadable value ({exc})") from None
+
+
+def checkpoint_problem(rec: TuneRecord) -> str | None:
+    """What is inconsistent in a checkpoint record, or None (see :func:`read_checkpoint`)."""
+    import yaml
+
+    from quadswarm_cli.tuning.pso import PSOState
+
+    h, c = rec.history, rec.checkpoint
+    try:
+        state = PSOState.from_arrays(c)
+    except ValueError as exc:
+        return f"/checkpoint: {exc}"
+    n, dim = state.x.shape
+    rows = h["positions"].shape[0] if h["positions"].ndim == 3 else -1
+    shapes = {"positions": (rows, n, dim), "costs": (rows, n), "gbest": (rows, dim),
+              "gbest_cost": (rows,), "weights": (rows, 3)}
+    for name, shape in shapes.items():
+        if h[name].shape != shape:
+            return f"/pso/{name} has shape {h[name].shape}, expected {shape}"
+    for group, arrays in (("pso", h), ("checkpoint", c)):
+        for name, a in arrays.items():
+            if not np.issubdtype(a.dtype, np.number) or not np.all(np.isfinite(a)):
+                return f"/{group}/{name} holds values that are not finite numbers"
+    if dim != len(GAIN_NAMES):
+        return f"/checkpoint/x has {dim} dimensions, expected {len(GAIN_NAMES)} gains"
+    try:
+        pso_cfg = (yaml.safe_load(rec.config_yaml) or {}).get("pso", {})
+        particles, kf = int(pso_cfg["particles"]), int(pso_cfg["steps"])
+    except (yaml.YAMLError, AttributeError, KeyError, TypeError, ValueError):
+        return "root attribute 'config' is not a tune config with pso.particles and pso.steps"
+    if n != particles:
+        return f"/checkpoint/x has {n} particles, the config's pso.particles is {particles}"
+    if state.k != rows - 1 or not 0 <= state.k <= kf:
+        return (f"/checkpoint/k = {state.k} does not match the history's {rows} rows "
+                f"(k must be rows - 1, at most pso.steps = {kf})")
+    if state.evaluations != 2 * n + n * state.k or rec.evaluations != state.evaluations:
+        return (f"/checkpoint/evaluations = {state.evaluations} (root attribute "
+                f"{rec.evaluations}), expected 2N + kN = {2 * n + n * state.k}")
+    last = {"positions": state.x, "costs": state.cost, "gbest": state.gbest,
+            "gbest_cost": np.asarray(state.gbest_cost)}
+    for name, value in last.items():
+        if not np.array_equal(h[name][-1], value):
+            return f"the last row of /pso/{name} differs from the saved swarm (/checkpoint)"
+    try:
+        rng = np.random.default_rng()
+        if not isinstance(rec.rng_state, dict) or \
+                rec.rng_state.get("bit_generator") != type(rng.bit_generator).__name__:
+            raise ValueError("not a PCG64 state")
+        rng.bit_generator.state = rec.rng_state
+    except (ValueError, TypeError, KeyError) as exc:
+        return f"/checkpoint attribute 'rng_state' is not a valid RNG state ({exc})"
+    return None
