@@ -67,10 +67,12 @@ def test_recursive_alias_is_refused(tmp_path, runner):
     _refused(invoke(runner, "validate", path), "refers to itself")
 
 
-def test_deep_nesting_is_refused(tmp_path, runner):
-    depth = 100_000
+@pytest.mark.parametrize("depth", [loader.MAX_DEPTH + 1, 100_000])
+def test_deep_nesting_is_refused(tmp_path, runner, depth):
     path = _write(tmp_path, "kind: tune\nx: " + "[" * depth + "]" * depth + "\n")
-    _refused(invoke(runner, "validate", path), "nested deeper than", "line 2")
+    text = _refused(invoke(runner, "validate", path), "line 2")
+    # ours, or libyaml's own bound (1000 levels) where PyYAML uses it
+    assert "nested deeper than 32 levels" in text or "maximum nesting depth" in text
 
 
 def test_deep_alias_chain_is_refused(tmp_path):
@@ -395,6 +397,29 @@ def test_a_live_or_foreign_lock_refuses_a_second_writer(tmp_path, runner):
                         f"process {info['pid']} on {info['host']}", f"delete {lock}")
         assert lock.read_text() == json.dumps(info)  # not ours: untouched
         assert not out.exists(), text
+    # another host's lock that its holder stopped refreshing is stale
+    from quadswarm_cli.results import outputs
+
+    old = time.time() - outputs.FOREIGN_STALE_S - 1
+    os.utime(lock, (old, old))
+    assert invoke(runner, "simulate", SIM, *SHORT, "--out", out, "-q").exit_code == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.h5"]
+
+
+def test_a_held_lock_is_refreshed(tmp_path, monkeypatch):
+    import os
+
+    from quadswarm_cli.results import outputs
+
+    monkeypatch.setattr(outputs, "HEARTBEAT_S", 0.01)
+    out = tmp_path / "s.h5"
+    with outputs.output_lock(out) as lock:
+        os.utime(lock, (1.0, 1.0))
+        deadline = time.monotonic() + 10
+        while lock.stat().st_mtime < 2.0 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert lock.stat().st_mtime > time.time() - 60
+    assert not lock.exists()
 
 
 def test_locks_are_released_when_a_run_fails(tmp_path):

@@ -276,7 +276,7 @@ def check(cfg: Any, limit: float | str | None = None,
         f"{where}this {est.kind} run needs an estimated {human(est.memory)} of memory, more "
         f"than the limit of {human(allowed)} ({origin}); driven by {blame(cfg, est)}; "
         f"largest: {'; '.join(f'{k} {human(v)}' for k, v in biggest)}. Reduce those keys, "
-        f"or raise the limit with --max-memory or ${ENV_VAR}.")
+        f"or raise the limit (e.g. {ENV_VAR}=64G; 'none' removes it).")
 
 
 def blame(cfg: Any, est: Estimate) -> str:

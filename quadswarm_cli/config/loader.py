@@ -25,6 +25,8 @@ MAX_DEPTH = 32
 MAX_ALIAS_NODES = 10_000
 #: problems listed in one validation message (the rest are counted)
 MAX_PROBLEMS = 20
+#: libyaml's safe loader where PyYAML has it (30x faster on a large file), else PyYAML's
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
 def parse_yaml(text: str, source: str | None = None, what: str = "YAML") -> Any:
@@ -38,7 +40,7 @@ def parse_yaml(text: str, source: str | None = None, what: str = "YAML") -> Any:
     """
     try:
         depth = 0
-        for event in yaml.parse(text, Loader=yaml.SafeLoader):
+        for event in yaml.parse(text, Loader=_LOADER):
             if isinstance(event, yaml.CollectionStartEvent):
                 depth += 1
                 if depth > MAX_DEPTH:
@@ -47,7 +49,7 @@ def parse_yaml(text: str, source: str | None = None, what: str = "YAML") -> Any:
                                       source=source)
             elif isinstance(event, yaml.CollectionEndEvent):
                 depth -= 1
-        loader = yaml.SafeLoader(text)
+        loader = _LOADER(text)
         try:
             node = loader.get_single_node()
             if node is None:

@@ -8,7 +8,8 @@ Every writer of a result goes through three mechanisms:
 * :func:`output_lock`: ``<out>.lock`` created with ``O_EXCL`` and holding
   ``pid``, host and a random token while the run lasts, so a second writer of
   the same output is refused (exit 2). A lock whose process is dead (same
-  host) is stale and taken over; so are the temporary files it left;
+  host), or of another host and not refreshed for :data:`FOREIGN_STALE_S`, is
+  stale and taken over; so are the temporary files its writer left;
 * :func:`temp_name` and :func:`write_failure`: temporary files are unique per
   process (``.<name>.<pid>.<random>.tmp``, renamed over the target when
   complete) and a failed write (disk full, quota, read-only, permission, file
@@ -30,6 +31,7 @@ import re
 import secrets
 import socket
 import stat
+import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -41,6 +43,10 @@ LOCK_SUFFIX = ".lock"
 DIR_LOCK_NAME = ".quadswarm"
 #: an unreadable (empty) lock file older than this, s, is stale
 UNREADABLE_STALE_S = 60.0
+#: a holder refreshes its lock's time this often, s; a lock of another host not refreshed
+#: for FOREIGN_STALE_S is stale (its holder died: e.g. a Dask worker killed on another node)
+HEARTBEAT_S = 30.0
+FOREIGN_STALE_S = 600.0
 _TEMP = re.compile(r"^\.(?P<name>.+)\.(?P<pid>[0-9]+)\.[0-9a-f]+\.tmp$")
 #: errno values of a failed write that are the disk's or the permissions' fault
 WRITE_ERRNOS = {errno.ENOSPC: "the disk is full", errno.EDQUOT: "the disk quota is exceeded",
@@ -183,7 +189,10 @@ def _stale(lock: Path, info: dict[str, Any]) -> bool:
             return time.time() - lock.stat().st_mtime > UNREADABLE_STALE_S
         return False
     if info.get("host") != socket.gethostname():
-        return False  # cannot tell on another host: the user decides
+        # its pid cannot be checked from here; a live holder refreshes the lock's time
+        with contextlib.suppress(OSError):
+            return time.time() - lock.stat().st_mtime > FOREIGN_STALE_S
+        return False
     pid = info.get("pid")
     if not isinstance(pid, int):
         return False
@@ -224,14 +233,28 @@ def output_lock(path: str | Path) -> Iterator[Path]:
     else:
         raise OutputError(f"{path}: could not take {lock} (contended); try again")
     _HELD[str(lock)] = token
+    stop = threading.Event()
+    beat = threading.Thread(target=_heartbeat, args=(lock, stop), daemon=True,
+                            name=f"quadswarm-lock-{lock.name}")
+    beat.start()
     try:
         remove_dead_temps(Path(path))
         yield lock
     finally:
+        stop.set()
+        beat.join()
         _HELD.pop(str(lock), None)
         with contextlib.suppress(OSError):
             if (_read(lock) or {}).get("token") == token:
                 lock.unlink()
+
+
+def _heartbeat(lock: Path, stop: threading.Event) -> None:
+    """Refresh the lock's modification time until ``stop``: how another host tells a live
+    holder from a dead one (:data:`FOREIGN_STALE_S`)."""
+    while not stop.wait(HEARTBEAT_S):
+        with contextlib.suppress(OSError):
+            os.utime(lock)
 
 
 def _break(lock: Path, seen: dict[str, Any]) -> None:
