@@ -44,9 +44,10 @@ from typing import Any
 
 from quadswarm_cli.errors import BudgetError
 
-#: peak RSS of a run whose arrays are negligible (measured 232-242 MiB for simulate,
-#: tune and swarm with cached kernels; rounded up)
-BASELINE_BYTES = 300 * 2**20
+#: peak RSS of a run whose arrays are negligible (measured 231-242 MiB for simulate,
+#: tune and swarm with cached kernels, 2 cores), with room for machines whose numba
+#: starts more threads
+BASELINE_BYTES = 350 * 2**20
 #: cost temporaries per gain-set sample beyond the kept responses (see module docstring)
 COST_TEMP_BYTES = 72
 #: metrics work in chunks of this many float64 elements (swarm/metrics.py), a few at a time
@@ -287,14 +288,16 @@ def blame(cfg: Any, est: Estimate) -> str:
     context: list[str] = []
     for key, value in est.drivers:
         section, _, name = key.partition(".")
-        holder = getattr(cfg, section, None) if name else None
+        holder = getattr(cfg, section, None) if name else cfg
+        name = name or section
         info = type(holder).model_fields.get(name) if holder is not None else None
         if info is None or info.is_required() or info.default is None:
             context.append(f"{key} = {value}")  # no default to compare with: context
             continue
         if info.default == value:
             continue
-        other = cfg.model_copy(update={section: holder.model_copy(update={name: info.default})})
+        changed = holder.model_copy(update={name: info.default})
+        other = changed if holder is cfg else cfg.model_copy(update={section: changed})
         smaller = estimate(other).memory - BASELINE_BYTES
         factor = base / smaller if smaller > 0 else math.inf
         if factor >= 1.5:
