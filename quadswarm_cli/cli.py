@@ -81,6 +81,13 @@ def reports_errors(fn: F) -> F:
     return wrapper  # type: ignore[return-value]
 
 
+def output_guard(path: Path) -> Any:
+    """The output checked before computing and locked while it runs."""
+    from quadswarm_cli.results.outputs import output_guard as guard
+
+    return guard(path)
+
+
 def emit(document: dict[str, Any]) -> None:
     """``--json``: the document on stdout."""
     from quadswarm_cli.report.jsonout import emit as write
@@ -154,8 +161,9 @@ def simulate(config: ConfigArg, set_: SetOpt = None, out: OutOpt = None,
 
     cfg = _load(config, set_, "simulate")
     path = _output_path(config, cfg, out)
-    result = api.simulate(cfg)
-    result.save(path)
+    with output_guard(path):
+        result = api.simulate(cfg)
+        result.save(path)
     if json_:
         emit({"kind": "simulate", "output": path, "elapsed_s": result.elapsed_s,
               "cost": result.cost.as_dict()})
@@ -193,14 +201,14 @@ def tune(
     path = _output_path(config, cfg, out)
     label = f"{cfg.optimizer} {cfg.pso.particles}x{cfg.pso.steps}"
     try:
-        with StepProgress(label, quiet) as progress:
+        with output_guard(path), StepProgress(label, quiet) as progress:
             result = api.tune(cfg, checkpoint=partial_path(path), resume=resume, fresh=fresh,
                               progress=progress.update)
+            result.save(path)
     except KeyboardInterrupt:
         err_console.print(f"interrupted: the last finished step is in {path}.partial; "
                           f"continue with: quadswarm tune {config} --resume", highlight=False)
         raise typer.Exit(130) from None
-    result.save(path)
     if json_:
         emit({"kind": "tune", "output": path, "optimizer": result.optimizer,
               "seed": result.seed, "best_gains": gains_doc(result.best_gains),
@@ -313,9 +321,9 @@ def swarm(config: ConfigArg, set_: SetOpt = None, out: OutOpt = None,
     cfg = _load(config, set_, "swarm")
     path = _output_path(config, cfg, out)
     label = f"swarm {config.stem}"
-    with StepProgress(label, quiet, optimizer=False) as progress:
+    with output_guard(path), StepProgress(label, quiet, optimizer=False) as progress:
         result = api.swarm(cfg, progress=progress.update)
-    result.save(path)
+        result.save(path)
     if json_:
         emit({"kind": "swarm", "output": path, "elapsed_s": result.elapsed_s,
               "metrics": result.metrics, "ok": result.ok,

@@ -101,6 +101,10 @@ def open_result(path: str | Path, kinds: tuple[str, ...] = FILE_KINDS,
         kind = str(f.attrs["kind"])
         _check(f, p, kind)
         attrs = schema.read_attrs(f)
+        for name in _COMMON[2:]:
+            if name not in attrs:
+                raise ResultFileError(f"{p}: damaged {kind} file: root attribute "
+                                      f"{name!r} is missing")
         own = set(_COMMON) | set(getattr(_MODULES[kind], "HEADER_KEYS", ()))
         base = {"config_yaml": str(attrs["config"]),
                 "quadswarm_version": str(attrs["quadswarm_version"]),
@@ -108,7 +112,10 @@ def open_result(path: str | Path, kinds: tuple[str, ...] = FILE_KINDS,
                 "attrs": {k: v for k, v in attrs.items() if k not in own}}
         try:
             return _MODULES[kind].read(f, base)
-        except (KeyError, ValueError, TypeError) as exc:
+        except KeyError as exc:
+            what = exc.args[0] if exc.args else exc
+            raise ResultFileError(f"{p}: damaged {kind} file: {what} is missing") from None
+        except (ValueError, TypeError) as exc:
             raise ResultFileError(f"{p}: damaged {kind} file ({exc})") from None
 
 

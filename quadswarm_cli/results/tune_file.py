@@ -104,6 +104,9 @@ def _write_thesis(f: h5py.File, t: ThesisComparison) -> None:
 
 def read(f: h5py.File, base: dict) -> TuneResult:
     a = f.attrs
+    for name in HEADER_KEYS:
+        if name not in a and name != "finished":
+            raise KeyError(f"root attribute {name!r}")
     g = f["history"]
     history = History(g["positions"][...], g["costs"][...], g["best"][...],
                       g["best_cost"][...], g["weights"][...] if "weights" in g else None)
@@ -117,7 +120,11 @@ def read(f: h5py.File, base: dict) -> TuneResult:
     if "checkpoint" in f:
         c = f["checkpoint"]
         checkpoint = {k: c[k][...] for k in c if not c[k].is_scale}
-        rng_state = json.loads(c.attrs["rng_state"])
+        try:
+            rng_state = json.loads(c.attrs["rng_state"])
+        except (KeyError, ValueError) as exc:
+            raise ValueError(f"/checkpoint attribute rng_state is missing or not JSON "
+                             f"({exc})") from None
     return TuneResult(
         **base, seed=int(a["seed"]), optimizer=str(a["optimizer"]), history=history,
         best_gains=best["gains"][...] if best is not None else None,

@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 
+from quadswarm_cli.config import budget
 from quadswarm_cli.config.experiments import SimulateConfig, cost_of, flight_setup_of
 from quadswarm_cli.config.loader import normalized_yaml
 from quadswarm_cli.results import Cost, SimulateResult, new_result_fields
@@ -15,6 +16,7 @@ from quadswarm_cli.tuning.cost import evaluate
 
 def simulate(cfg: SimulateConfig) -> SimulateResult:
     """Fly ``cfg.gains`` through the mode's tests; the cost and both responses."""
+    budget.check(cfg)
     t0 = time.perf_counter()
     gains = np.array(cfg.gains.as_tuple())
     ev = evaluate(gains[None], flight_setup_of(cfg), cost_of(cfg.cost), responses=True)

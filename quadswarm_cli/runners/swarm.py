@@ -9,6 +9,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from quadswarm_cli.config import budget
 from quadswarm_cli.config.experiments import vehicle_of
 from quadswarm_cli.config.loader import normalized_yaml
 from quadswarm_cli.config.swarm import SwarmConfig, apf_gains, initial_positions
@@ -160,6 +161,7 @@ def check_expectations(cfg: SwarmConfig, summary: dict) -> list[Check]:
 
 def swarm(cfg: SwarmConfig, progress: ProgressCallback | None = None) -> SwarmResult:
     """Simulate, measure and check one swarm run; nothing is written."""
+    budget.check(cfg)
     t0 = time.perf_counter()
     setup = swarm_setup_of(cfg)
     res = simulate_swarm(setup, progress)

@@ -19,7 +19,9 @@ from pathlib import Path
 from typing import Any, Literal
 
 from quadswarm_cli import __version__
+from quadswarm_cli.config import budget
 from quadswarm_cli.errors import ConfigError
+from quadswarm_cli.results.outputs import writes_output
 from quadswarm_cli.sweep import files
 from quadswarm_cli.sweep.aggregate import write_sweep_summary
 from quadswarm_cli.sweep.engine import Engine, EngineName, SyncEngine, open_engine
@@ -157,6 +159,7 @@ def _finish_row(row: IndexRow, result: RunResult) -> None:
     row.set_worker(result.worker)
 
 
+@writes_output("sweep_dir", directory=True)
 def run_sweep(
     plan: SweepPlan,
     sweep_dir: Path,
@@ -203,6 +206,7 @@ def run_sweep(
         if r.kind not in kinds:
             raise ConfigError(f"no sweep runner for kind {r.kind!r}", path="kind",
                               source=plan.source)
+        budget.check(r.config, source=f"{plan.source}: run {r.label}, seed {r.seed}")
     sweep_dir = Path(sweep_dir).resolve()
     _settle_outdated(plan, sweep_dir, outdated)
     sweep_dir.mkdir(parents=True, exist_ok=True)

@@ -11,9 +11,11 @@ from pathlib import Path
 
 import numpy as np
 
+from quadswarm_cli.config import budget
 from quadswarm_cli.config.experiments import TuneConfig, bounds_of, cost_of, flight_setup_of
 from quadswarm_cli.config.loader import normalized_yaml
-from quadswarm_cli.errors import ConfigError, ResultFileError
+from quadswarm_cli.errors import ConfigError, ResultFileError, clip
+from quadswarm_cli.flight.params import GAIN_NAMES
 from quadswarm_cli.results import (
     Cost,
     History,
@@ -75,6 +77,7 @@ def tune(
     Same config and seed give the same result, timings aside, with or without
     interruptions.
     """
+    budget.check(cfg)
     if cfg.optimizer == "de":
         if resume:
             raise ConfigError("optimizer: de runs are not checkpointed; run again without "
@@ -91,13 +94,19 @@ def tune(
     if resume:
         if ckpt is None or not ckpt.exists():
             raise ResultFileError(f"{ckpt}: no partial run to resume")
-        rec = open_result(ckpt, ("tune",), partial_ok=True)
+        try:
+            rec = open_result(ckpt, ("tune",), partial_ok=True)
+        except ResultFileError as exc:
+            raise ResultFileError(f"cannot resume: the checkpoint is damaged: {exc}. Discard "
+                                  "it and start again with --fresh.") from None
         if not isinstance(rec, TuneResult) or rec.config_yaml != config_yaml:
             raise ConfigError(
                 f"{ckpt} belongs to another config (its normalised config differs); "
                 "refusing to resume. Use the same config and --set overrides, or --fresh.")
-        if not rec.partial or not rec.checkpoint or rec.rng_state is None:
-            raise ResultFileError(f"{ckpt}: no checkpoint in this file; cannot resume")
+        problem = checkpoint_problem(rec, n, kf)
+        if problem:
+            raise ResultFileError(f"{ckpt}: cannot resume: the checkpoint is damaged: "
+                                  f"{clip(problem)}. Discard it and start again with --fresh.")
         state = pso.PSOState.from_arrays(rec.checkpoint)
         rng = np.random.default_rng()
         rng.bit_generator.state = rec.rng_state
@@ -139,6 +148,64 @@ def tune(
     rec.evaluations, rec.simulations = state.evaluations, objective.simulations
     return _finish(rec, state.gbest, setup, cost, elapsed_before + time.perf_counter() - t0,
                    ckpt)
+
+
+def checkpoint_problem(rec: TuneResult, particles: int, kf: int) -> str | None:
+    """What is inconsistent in a PSO checkpoint, or ``None``.
+
+    Before a run resumes, the checkpoint must be partial and hold the swarm's state
+    and a generator state; the history must have ``K`` rows of ``N = particles``
+    members in 8 dimensions, with ``k = K - 1 <= kf`` and ``evaluations = 2N + kN``,
+    its last row equal to the saved swarm, and only finite numbers; the RNG state
+    must be one numpy's PCG64 accepts.
+    """
+    if not rec.partial or not rec.checkpoint or rec.rng_state is None or rec.history is None:
+        return "no checkpoint in this file (not partial, or no /checkpoint)"
+    if rec.optimizer != "pso":
+        return f"optimizer {rec.optimizer!r}: only pso runs are checkpointed"
+    try:
+        state = pso.PSOState.from_arrays(rec.checkpoint)
+    except ValueError as exc:
+        return f"/checkpoint: {exc}"
+    h = rec.history
+    n, dim = state.x.shape
+    rows = h.costs.shape[0] if h.costs.ndim == 2 else -1
+    shapes = {"positions": (h.positions, (rows, n, dim)), "costs": (h.costs, (rows, n)),
+              "best": (h.best, (rows, dim)), "best_cost": (h.best_cost, (rows,)),
+              "weights": (h.weights, (rows, 3))}
+    for name, (a, shape) in shapes.items():
+        if a is None or a.shape != shape:
+            return f"/history/{name} has shape {None if a is None else a.shape}, " \
+                   f"expected {shape}"
+    arrays = {**{f"/history/{k}": v[0] for k, v in shapes.items()},
+              **{f"/checkpoint/{k}": v for k, v in rec.checkpoint.items()}}
+    for name, a in arrays.items():
+        if not np.issubdtype(a.dtype, np.number) or not np.all(np.isfinite(a)):
+            return f"{name} holds values that are not finite numbers"
+    if dim != len(GAIN_NAMES):
+        return f"/checkpoint/x has {dim} dimensions, expected {len(GAIN_NAMES)} gains"
+    if n != particles:
+        return f"/checkpoint/x has {n} particles, the config's pso.particles is {particles}"
+    if state.k != rows - 1 or not 0 <= state.k <= kf:
+        return (f"/checkpoint/k = {state.k} does not match the history's {rows} rows "
+                f"(k must be rows - 1, at most pso.steps = {kf})")
+    if state.evaluations != 2 * n + n * state.k or rec.evaluations != state.evaluations:
+        return (f"/checkpoint/evaluations = {state.evaluations} (root attribute "
+                f"{rec.evaluations}), expected 2N + kN = {2 * n + n * state.k}")
+    last = {"positions": state.x, "costs": state.cost, "best": state.gbest,
+            "best_cost": np.asarray(state.gbest_cost)}
+    for name, value in last.items():
+        if not np.array_equal(shapes[name][0][-1], value):
+            return f"the last row of /history/{name} differs from the saved swarm"
+    try:
+        rng = np.random.default_rng()
+        if not isinstance(rec.rng_state, dict) or \
+                rec.rng_state.get("bit_generator") != type(rng.bit_generator).__name__:
+            raise ValueError("not a PCG64 state")
+        rng.bit_generator.state = rec.rng_state
+    except (ValueError, TypeError, KeyError) as exc:
+        return f"/checkpoint attribute 'rng_state' is not a valid RNG state ({exc})"
+    return None
 
 
 def _finish(rec: TuneResult, best_gains: np.ndarray, setup: FlightSetup, cost: CostSettings,

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from quadswarm_cli.results.outputs import writes_output
+
 #: run(cfg, config_yaml, out, **options) -> outcome (with .elapsed_s); writes ``out``
 Runner = Callable[..., Any]
 #: can_resume(out, config_yaml) -> True if a readable checkpoint of this config exists
@@ -77,6 +79,7 @@ def register(kind: str, run: Runner, *, can_resume: ResumeCheck | None = None,
 
 # --- kind: tune ---------------------------------------------------------------------------
 
+@writes_output("out")
 def run_tune_task(cfg: Any, config_yaml: str, out: Path, **options: Any) -> Any:
     """:func:`quadswarm_cli.api.tune` checkpointed in ``out.partial``, saved at ``out``."""
     from quadswarm_cli.api import tune
@@ -139,6 +142,7 @@ register("tune", run_tune_task, can_resume=tune_can_resume, summarize=tune_summa
 
 # --- kind: swarm --------------------------------------------------------------------------
 
+@writes_output("out")
 def run_swarm_task(cfg: Any, config_yaml: str, out: Path, **options: Any) -> Any:
     """:func:`quadswarm_cli.api.swarm`, saved at ``out``; a swarm run is not checkpointed,
     so ``resume``/``fresh`` are ignored (an interrupted swarm run starts again)."""
