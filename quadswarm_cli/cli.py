@@ -53,11 +53,31 @@ def _version_callback(value: bool) -> None:
         raise typer.Exit()
 
 
+def _max_memory_callback(value: str | None) -> str | None:
+    if value is not None:
+        import os
+
+        from quadswarm_cli.config import budget
+
+        try:
+            budget.parse_size(value)
+        except QuadswarmError as exc:
+            err_console.print(f"[bold red]error:[/bold red] --max-memory: {exc}",
+                              highlight=False)
+            raise typer.Exit(2) from None
+        os.environ[budget.ENV_VAR] = value  # also reaches Dask workers started later
+    return value
+
+
 @app.callback()
 def _main(
     version: Annotated[bool, typer.Option(
         "--version", callback=_version_callback, is_eager=True,
         help="Print the version and exit.")] = False,
+    max_memory: Annotated[str | None, typer.Option(
+        "--max-memory", callback=_max_memory_callback, metavar="SIZE",
+        help="Refuse runs estimated to need more memory than this (8G, 512MiB, none); "
+             "default: $QUADSWARM_MAX_MEMORY, else the machine's available memory.")] = None,
 ) -> None:
     """Quadcopter SMC tuning by PSO and APF-SMC swarms (McCormack, UNH 2019).
 

@@ -132,3 +132,15 @@ def test_tables_skip_a_damaged_tune_file_with_a_warning(runner, tmp_path):
     assert any("b.h5" in m and "/best/gains" in m for m in doc["skipped"])
     assert any("junk.h5" in m for m in doc["skipped"])
     assert "warning: skipped" in r.stderr
+
+
+def test_max_memory_option_sets_the_limit(tmp_path):
+    from tests.terminal import piped
+
+    small = piped(["--max-memory", "1M", "tune", "pso_quick", "--out", "x.h5"], cwd=tmp_path)
+    assert small.returncode == 2 and "more than the limit" in small.stderr
+    assert not (tmp_path / "x.h5").exists()
+    bad = piped(["--max-memory", "lots", "tune", "pso_quick"], cwd=tmp_path)
+    assert bad.returncode == 2 and "--max-memory" in bad.stderr and "Traceback" not in bad.stderr
+    free = piped(["--max-memory", "none", "validate", "pso_quick", "-q"], cwd=tmp_path)
+    assert free.returncode == 0

@@ -260,7 +260,7 @@ RSS_CASES = [
     ("tune", "pso_quick.yaml", ["simulation.t_f=10", "pso.particles=100", "pso.steps=1"]),
     ("tune", "pso_quick.yaml", ["simulation.t_f=10", "pso.particles=40", "pso.steps=1",
                                 "signals.mode=decoupled", "cost.kind=mse"]),
-    ("swarm", "formation.yaml", ["simulation.t_f=200", "simulation.dt=0.001",
+    ("swarm", "formation.yaml", ["simulation.t_f=260", "simulation.dt=0.001",
                                  "output.every=1"]),
 ]
 
@@ -518,7 +518,7 @@ def _leftovers(directory: Path) -> list[str]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("limit", [19_500, 300_000], ids=["in-a-checkpoint", "final-file"])
+@pytest.mark.parametrize("limit", [35_000, 300_000], ids=["in-a-checkpoint", "final-file"])
 def test_full_disk_during_tune_stops_cleanly_and_resumes(tmp_path, limit):
     from quadswarm_cli.results import open_result, partial_path
     from tests.h5compare import assert_same, contents

@@ -13,6 +13,7 @@ writes, opening).
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 from typing import IO, Any
 
@@ -22,6 +23,7 @@ from quadswarm_cli import __version__
 from quadswarm_cli.errors import ResultFileError
 from quadswarm_cli.results import schema, simulate_file, swarm_file, tune_file
 from quadswarm_cli.results.hdf5 import FILE_KINDS, atomic_h5, now_iso, open_h5
+from quadswarm_cli.results.outputs import write_file
 from quadswarm_cli.results.types import (
     Check,
     Cost,
@@ -157,9 +159,14 @@ def read_summary(path: str | Path) -> dict[str, float]:
 
 
 def stamp(path: str | Path, attrs: dict[str, Any]) -> None:
-    """Add root attributes to a result file in place."""
-    with h5py.File(path, "a") as f:
+    """Add root attributes to a result file, rewriting it atomically (read into memory,
+    stamped there, written back like every result file: a failed write leaves it as
+    it was)."""
+    p = Path(path)
+    buf = io.BytesIO(p.read_bytes())
+    with h5py.File(buf, "r+") as f:
         schema.write_attrs(f, attrs)
+    write_file(p, buf.getvalue())
 
 
 def new_result_fields() -> dict[str, Any]:

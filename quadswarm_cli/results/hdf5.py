@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
-import os
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -54,30 +53,7 @@ def atomic_h5(path: str | Path) -> Iterator[h5py.File]:
         image = f.id.get_file_image()
     finally:
         f.close()
-    try:
-        write_bytes_atomically(final, image)
-    except OSError as exc:
-        raise outputs.write_failure(final, exc, _resume_hint(final)) from None
-
-
-def write_bytes_atomically(final: Path, data: bytes) -> None:
-    """``data`` to a unique temporary file beside ``final``, fsync-ed, renamed to ``final``;
-    the temporary file is removed whatever happens."""
-    final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = final.with_name(outputs.temp_name(final.name))
-    try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-        try:
-            view = memoryview(data)
-            while view:
-                view = view[os.write(fd, view):]
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        os.replace(tmp, final)
-    finally:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
+    outputs.write_file(final, image, _resume_hint(final))
 
 
 def _resume_hint(final: Path) -> str | None:

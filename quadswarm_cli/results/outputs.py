@@ -148,6 +148,39 @@ def write_failure(path: Path, exc: BaseException, resume: str | None = None) -> 
                        f"{kept} and no temporary file is left; {todo}")
 
 
+def write_bytes_atomically(final: Path, data: bytes) -> None:
+    """``data`` to a unique temporary file beside ``final``, fsync-ed, renamed to ``final``;
+    the temporary file is removed whatever happens."""
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = final.with_name(temp_name(final.name))
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(fd, view):]
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, final)
+    finally:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+
+
+def write_file(final: str | Path, data: bytes | str, resume: str | None = None) -> Path:
+    """Write ``data`` (text as UTF-8) to ``final`` atomically (:func:`write_bytes_atomically`);
+    a failed write raises :class:`OutputError` saying what happened and that the previous
+    ``final`` is intact (``resume``: how to continue)."""
+    final = Path(final)
+    raw = data.encode("utf-8") if isinstance(data, str) else data
+    try:
+        write_bytes_atomically(final, raw)
+    except OSError as exc:
+        raise write_failure(final, exc, resume) from None
+    return final
+
+
 def _reason(exc: OSError) -> str:
     return WRITE_ERRNOS.get(exc.errno, exc.strerror or str(exc))
 

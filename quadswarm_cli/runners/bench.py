@@ -13,6 +13,7 @@ import numpy as np
 from quadswarm_cli.flight.params import make_vehicle
 from quadswarm_cli.flight.signals import SignalSpec, reference_table
 from quadswarm_cli.flight.simulate import fly
+from quadswarm_cli.results.outputs import write_file
 from quadswarm_cli.runtime import machine_facts
 from quadswarm_cli.tuning.thesis import FINAL_GAINS
 
@@ -79,7 +80,7 @@ def write_bench(result: dict, out_dir: Path) -> Path:
     """Write ``<out_dir>/<benchmark>.json``."""
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / f"{result['benchmark']}.json"
-    path.write_text(json.dumps(result, indent=2) + "\n")
+    write_file(path, json.dumps(result, indent=2) + "\n")
     return path
 
 

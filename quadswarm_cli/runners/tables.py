@@ -16,6 +16,7 @@ import numpy as np
 from quadswarm_cli.errors import ResultFileError
 from quadswarm_cli.flight.params import GAIN_NAMES
 from quadswarm_cli.results import TuneResult, open_result, read_header
+from quadswarm_cli.results.outputs import write_file
 from quadswarm_cli.tuning import thesis
 
 
@@ -188,8 +189,8 @@ def write_tables(summaries: list[TuneSummary], out_dir: Path) -> dict[str, list[
             continue
         rows = table_rows(summaries, table)
         stem = "table_" + table.replace(".", "_")
-        (out_dir / f"{stem}.md").write_text(to_markdown(title, rows))
-        (out_dir / f"{stem}.csv").write_text(to_csv(rows))
+        write_file(out_dir / f"{stem}.md", to_markdown(title, rows))
+        write_file(out_dir / f"{stem}.csv", to_csv(rows))
         written[table] = rows
     return written
 

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from quadswarm_cli.errors import ResultFileError
+from quadswarm_cli.results.outputs import write_file
 from quadswarm_cli.sweep import files
 from quadswarm_cli.sweep.index import INDEX_NAME, read_index
 from quadswarm_cli.sweep.registry import RUNNERS
@@ -148,6 +149,6 @@ def write_sweep_summary(sweep_dir: Path) -> tuple[list[SummaryRow], list[Path]]:
     rows = aggregate_sweep(sweep_dir)
     md = sweep_dir / f"{SUMMARY_STEM}.md"
     cs = sweep_dir / f"{SUMMARY_STEM}.csv"
-    md.write_text(to_markdown(sweep_dir.name, rows), encoding="utf-8")
-    cs.write_text(to_csv(rows), encoding="utf-8")
+    write_file(md, to_markdown(sweep_dir.name, rows))
+    write_file(cs, to_csv(rows))
     return rows, [md, cs]

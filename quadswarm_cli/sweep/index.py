@@ -13,10 +13,11 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Literal
+
+from quadswarm_cli.results.outputs import write_file
 
 INDEX_NAME = "runs.csv"
 Status = Literal["done", "failed", "pending"]
@@ -70,10 +71,8 @@ def write_index(path: Path, rows: list[IndexRow]) -> None:
     for r in rows:
         d = asdict(r)
         w.writerow([_cell(d[c]) for c in COLUMNS])
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(buf.getvalue(), encoding="utf-8")
-    os.replace(tmp, path)
+    write_file(path, buf.getvalue(), "the finished runs' files are intact; make room and "
+               "start the same sweep again")
 
 
 def read_index(path: Path) -> list[IndexRow]:
