@@ -306,3 +306,16 @@ def test_no_import_cycle_at_module_level():
     for m in graph:
         if m not in seen:
             visit(m, [m])
+
+
+def test_show_names_a_missing_dataset(examples, tmp_path, runner):
+    import h5py
+
+    bad = tmp_path / "bad.h5"
+    bad.write_bytes(examples["failure"].read_bytes())
+    with h5py.File(bad, "a") as f:
+        del f["agents/velocity"]
+    for command in (["show", bad], ["plot", bad, "--out", tmp_path / "figs"]):
+        r = invoke(runner, *command)
+        assert r.exit_code == 2 and "/agents/velocity" in r.stderr, r.output
+    assert not (tmp_path / "figs").exists()

@@ -72,7 +72,9 @@ def save(result: Result, path: Path) -> Path:
     return Path(path)
 
 
-def _check(f: h5py.File, path: Path, kind: str) -> None:
+def check_datasets(f: h5py.File, path: Path, kind: str) -> None:
+    """Raise :class:`ResultFileError` unless ``f`` has this schema version and every
+    dataset its kind needs (naming the first one missing)."""
     version = f.attrs.get("schema_version")
     if version is None or int(version) != schema.SCHEMA_VERSION:
         raise ResultFileError(
@@ -101,7 +103,7 @@ def open_result(path: str | Path, kinds: tuple[str, ...] = FILE_KINDS,
     p = Path(path)
     with open_h5(p, kinds, partial_ok=partial_ok) as f:
         kind = str(f.attrs["kind"])
-        _check(f, p, kind)
+        check_datasets(f, p, kind)
         attrs = schema.read_attrs(f)
         for name in _COMMON[2:]:
             if name not in attrs:
@@ -129,7 +131,7 @@ def read_header(path: str | Path, kinds: tuple[str, ...] = FILE_KINDS,
     p = Path(path)
     with open_h5(p, kinds, partial_ok=partial_ok) as f:
         if check:
-            _check(f, p, str(f.attrs["kind"]))
+            check_datasets(f, p, str(f.attrs["kind"]))
         return schema.read_attrs(f)
 
 
@@ -145,7 +147,7 @@ def read_summary(path: str | Path) -> dict[str, float]:
     p = Path(path)
     with open_h5(p) as f:
         kind = str(f.attrs["kind"])
-        _check(f, p, kind)
+        check_datasets(f, p, kind)
         if kind == "tune":
             from quadswarm_cli.flight.params import GAIN_NAMES
 

@@ -8,14 +8,16 @@ from typing import Any
 import h5py
 import numpy as np
 
-from quadswarm_cli.results import schema
+from quadswarm_cli.results import check_datasets, schema
 from quadswarm_cli.results.hdf5 import open_h5
 
 
 def describe(path: str | Path, partial_ok: bool = False) -> dict[str, dict[str, Any]]:
     """Root attributes (the config aside), every dataset with its dimensions, shape and
     units, and the costs, gains and metrics of the file's kind (plain values)."""
-    with open_h5(Path(path), partial_ok=partial_ok) as f:
+    p = Path(path)
+    with open_h5(p, partial_ok=partial_ok) as f:
+        check_datasets(f, p, str(f.attrs["kind"]))
         attrs = {k: _plain(v) for k, v in schema.read_attrs(f).items() if k != "config"}
         sections: dict[str, dict[str, Any]] = {"file": {"path": str(path), **attrs}}
         datasets: dict[str, Any] = {}
