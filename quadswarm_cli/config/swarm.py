@@ -202,6 +202,25 @@ class MetricsConfig(Strict):
                                     description="a node within this is occupied, m")
     settle_speed: float = Field(0.05, gt=0, le=1e6,
                                 description="all speeds below this: settled, m/s")
+    ellipsoid: tuple[float, float] = Field(
+        (0.12, 0.3), description="per-agent safety ellipsoid [horizontal, vertical] radius, "
+                                 "m (downwash: about 0.6 m of vertical separation)")
+    ellipsoid_scale: float = Field(1.0, gt=0, le=1e3, description="scales both radii")
+    stuck_speed: float | None = Field(None, gt=0, le=1e6,
+                                      description="slower than this may be stuck, m/s; "
+                                                  "null: settle_speed")
+    stuck_hold: float = Field(5.0, gt=0, le=1e6, description="for at least this long, s")
+    stuck_distance: float | None = Field(
+        None, gt=0, le=LENGTH_MAX, description="while farther than this from every node and "
+                                               "every other agent, m; null: 2 de")
+
+    @model_validator(mode="after")
+    def _ellipsoid_positive(self) -> MetricsConfig:
+        r_h, r_v = self.ellipsoid
+        if not (0 < r_h <= LENGTH_MAX and 0 < r_v <= LENGTH_MAX):
+            raise ValueError(f"metrics.ellipsoid: radii must be in (0, {LENGTH_MAX:g}] m, "
+                             f"got {list(self.ellipsoid)}")
+        return self
 
 
 class NodeTakenBy(Strict):
@@ -242,6 +261,15 @@ class ExpectConfig(Strict):
     final_nn_median_gt: float | None = Field(
         None, gt=0, description="median nearest-neighbour distance at the end > this, m")
     max_centroid_distance: float | None = Field(None, gt=0, description="at the end, m")
+    ellipsoid_clearance_gt: float | None = Field(
+        None, ge=0, description="closest normalised ellipsoid distance > this (1: touching)")
+    stuck_agents_max: int | None = Field(None, ge=0, description="agents stuck, at most")
+    lambda2_min_gt: float | None = Field(
+        None, ge=0, description="smallest algebraic connectivity > this (0: disconnected)")
+    reform_time_max: float | None = Field(
+        None, gt=0, description="after the first failure, re-formed within this, s")
+    formation_error_max: float | None = Field(
+        None, gt=0, description="final mean node-to-nearest-agent distance <= this, m")
     node_taken_by: list[NodeTakenBy] = []
     agent_stays: list[AgentStays] = []
     agent_resettles: list[AgentResettles] = []

@@ -15,7 +15,9 @@ Layout: root attributes (besides the common ones) ``agent_model``, ``planar``
 * ``/metrics``: the scalar metrics as attributes (what ``expect:`` checks),
   the settings they used (``de``, ``collision_radius``, ``occupancy_radius``)
   and the potential's gains ``apf_<name>``; ``min_distance (time)``,
-  ``centroid_distance (time)``, ``final_node_distance (node)`` m;
+  ``centroid_distance (time)``, ``final_node_distance (node)`` m; the safety
+  series ``ellipsoid_clearance (time)``, ``formation_error (time)`` m,
+  ``connectivity (connectivity_time)``, ``stuck_since (agent)`` s;
 * ``/expect``: coordinate ``check``; ``name``, ``expected``, ``measured``
   (strings) and ``ok`` (0/1) per check (absent without ``expect:``).
 """
@@ -85,6 +87,16 @@ def write(f: h5py.File, r: SwarmResult) -> None:
                     "distance of the swarm centroid from the nodes' centroid")
     schema.variable(m, "final_node_distance", r.final_node_distance, ("node",), "m",
                     "final distance of each node to its nearest live agent")
+    schema.variable(m, "ellipsoid_clearance", _series(r.ellipsoid_clearance, r.time),
+                    ("time",), "1", "closest pair's normalised ellipsoid distance (1: touch)")
+    schema.variable(m, "formation_error", _series(r.formation_error, r.time), ("time",), "m",
+                    "mean distance of the active nodes to their nearest live agent")
+    schema.coordinate(m, "connectivity_time", r.connectivity_time, "s",
+                      "frames where lambda_2 is evaluated")
+    schema.variable(m, "connectivity", r.connectivity, ("connectivity_time",), "1",
+                    "algebraic connectivity lambda_2 of the communication graph")
+    schema.variable(m, "stuck_since", _series(r.stuck_since, np.zeros(r.n_agents), -1.0),
+                    ("agent",), "s", "start of the first stuck stretch (-1: never)")
     if r.checks:
         x = f.create_group("expect")
         schema.index(x, "check", len(r.checks), "expectation")
@@ -93,6 +105,11 @@ def write(f: h5py.File, r: SwarmResult) -> None:
                                               dtype=schema.STRING), ("check",), "1")
         schema.variable(x, "ok", np.array([c.ok for c in r.checks]), ("check",), "1",
                         "expectation met")
+
+
+def _series(values: np.ndarray, like: np.ndarray, fill: float = np.nan) -> np.ndarray:
+    """``values``, or ``fill`` of ``like``'s length when a result has none (made by hand)."""
+    return values if len(values) == len(like) else np.full(len(like), fill)
 
 
 def read(f: h5py.File, base: dict) -> SwarmResult:
@@ -121,4 +138,8 @@ def read(f: h5py.File, base: dict) -> SwarmResult:
         failure_agent=ev["failure_agent"][...], failure_time=ev["failure_time"][...],
         metrics=metrics, min_distance=mt["min_distance"][...],
         centroid_distance=mt["centroid_distance"][...],
-        final_node_distance=mt["final_node_distance"][...], apf=apf, checks=checks)
+        final_node_distance=mt["final_node_distance"][...], apf=apf, checks=checks,
+        ellipsoid_clearance=mt["ellipsoid_clearance"][...],
+        formation_error=mt["formation_error"][...],
+        connectivity_time=mt["connectivity_time"][...], connectivity=mt["connectivity"][...],
+        stuck_since=mt["stuck_since"][...])

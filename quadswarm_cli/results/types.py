@@ -268,7 +268,10 @@ class SwarmResult(Result):
     ``waypoint_reached_time (W,)`` (-1: not reached) for a waypoint run;
     ``failure_agent``, ``failure_time`` (F,); ``metrics`` (scalars, what
     ``expect:`` checks), ``min_distance``, ``centroid_distance (S,)``,
-    ``final_node_distance (M,)``; ``apf`` the potential's gains; ``checks``.
+    ``final_node_distance (M,)``; ``apf`` the potential's gains; ``checks``;
+    the safety series (:mod:`quadswarm_cli.multiagent.safety`):
+    ``ellipsoid_clearance``, ``formation_error (S,)``, ``connectivity (C,)`` at
+    ``connectivity_time (C,)``, ``stuck_since (N,)`` (-1: never stuck).
     """
 
     kind: ClassVar[str] = "swarm"
@@ -295,6 +298,11 @@ class SwarmResult(Result):
     final_node_distance: np.ndarray = field(default_factory=lambda: np.zeros(0))
     apf: dict[str, float] = field(default_factory=dict)
     checks: list[Check] = field(default_factory=list)
+    ellipsoid_clearance: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    formation_error: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    connectivity_time: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    connectivity: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    stuck_since: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def ok(self) -> bool:

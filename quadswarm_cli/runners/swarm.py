@@ -15,7 +15,13 @@ from quadswarm_cli.config.loader import normalized_yaml
 from quadswarm_cli.config.swarm import SwarmConfig, apf_gains, initial_positions
 from quadswarm_cli.errors import ResultFileError
 from quadswarm_cli.multiagent.expressions import compile_expression
-from quadswarm_cli.multiagent.metrics import SwarmMetrics, role_checks, swarm_metrics
+from quadswarm_cli.multiagent.metrics import (
+    SwarmMetrics,
+    node_distances,
+    role_checks,
+    swarm_metrics,
+)
+from quadswarm_cli.multiagent.safety import SafetyMetrics, safety_metrics
 from quadswarm_cli.multiagent.simulate import NodePlan, SwarmSetup, simulate_swarm
 from quadswarm_cli.multiagent.simulate import SwarmResult as SwarmTrajectory
 from quadswarm_cli.results import Check, SwarmResult, TuneResult, new_result_fields, open_result
@@ -152,6 +158,18 @@ def check_expectations(cfg: SwarmConfig, summary: dict) -> list[Check]:
             summary["final_nn_median"] > e.final_nn_median_gt)
     if e.settled is not None:
         add("settled", str(e.settled), summary["settled"], summary["settled"] == e.settled)
+    for key, name, op in (("ellipsoid_clearance_gt", "ellipsoid_clearance", ">"),
+                          ("stuck_agents_max", "stuck_agents", "<="),
+                          ("lambda2_min_gt", "lambda2_min", ">"),
+                          ("reform_time_max", "reform_time", "<="),
+                          ("formation_error_max", "formation_error", "<=")):
+        bound = getattr(e, key)
+        if bound is None:
+            continue
+        got = summary.get(name, -1.0)  # reform_time: -1 without a failure or never
+        ok = got > bound if op == ">" else (0 <= got <= bound if name == "reform_time"
+                                            else got <= bound)
+        add(name, f"{op} {bound}", got, ok)
     if e.max_centroid_distance is not None:
         add("final_centroid_distance", f"<= {e.max_centroid_distance}",
             summary["final_centroid_distance"],
@@ -170,7 +188,8 @@ def swarm(cfg: SwarmConfig, progress: ProgressCallback | None = None) -> SwarmRe
                         collision_radius=mc.collision_radius,
                         occupied_tol=mc.occupancy_radius, speed_threshold=mc.settle_speed,
                         node_mask=res.node_active)
-    summary = summarize(cfg, res, met)
+    safety = _safety(cfg, setup, res)
+    summary = {**summarize(cfg, res, met), **safety.scalars()}
     checks = check_expectations(cfg, summary)
     checks += [Check(c.name, c.expected, c.measured, c.ok) for c in role_checks(
         res.time, res.position, res.velocity, res.alive, res.nodes, res.node_active,
@@ -192,4 +211,22 @@ def swarm(cfg: SwarmConfig, progress: ProgressCallback | None = None) -> SwarmRe
         failure_time=np.array([t for _, t in setup.failures], dtype=float),
         metrics={**summary, **settings}, min_distance=met.min_distance,
         centroid_distance=met.centroid_offset, final_node_distance=met.node_distance,
-        apf={k: float(v) for k, v in apf.items()}, checks=checks)
+        apf={k: float(v) for k, v in apf.items()}, checks=checks,
+        ellipsoid_clearance=safety.ellipsoid_clearance,
+        formation_error=safety.formation_error,
+        connectivity_time=res.time[safety.connectivity_frames],
+        connectivity=safety.connectivity, stuck_since=safety.stuck_since)
+
+
+def _safety(cfg: SwarmConfig, setup: SwarmSetup, res: SwarmTrajectory) -> SafetyMetrics:
+    """The safety metrics of a run, with the config's settings (docs/model.md)."""
+    mc = cfg.metrics
+    stuck_distance = mc.stuck_distance if mc.stuck_distance is not None else 2.0 * cfg.apf.de
+    return safety_metrics(
+        res.time, res.position, res.velocity, res.alive, res.nodes, res.node_active,
+        node_distances(res.position, res.alive, res.nodes, res.node_active),
+        ellipsoid=(mc.ellipsoid[0] * mc.ellipsoid_scale, mc.ellipsoid[1] * mc.ellipsoid_scale),
+        radius=cfg.communication_radius, occupancy_radius=mc.occupancy_radius,
+        settle_speed=mc.settle_speed, stuck_speed=mc.stuck_speed or mc.settle_speed,
+        stuck_hold=mc.stuck_hold, stuck_distance=stuck_distance,
+        failure_times=tuple(t for _, t in setup.failures))
