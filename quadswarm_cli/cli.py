@@ -465,7 +465,7 @@ def sweep(
             emit({"kind": "sweep", "dry_run": True, "name": plan.name, "out_dir": target,
                   "duplicates_dropped": plan.duplicates,
                   "runs": [{"hash": r.hash, "overrides": r.overrides, "seed": r.seed,
-                            "state": states[r.hash]} for r in plan.runs]})
+                            "drawn": r.drawn, "state": states[r.hash]} for r in plan.runs]})
             return
         con.print(plan_table(plan, states))
         dropped = f"; {plan.duplicates} duplicate(s) dropped" if plan.duplicates else ""

@@ -73,10 +73,13 @@ def test_formation_error_and_reform_time_on_a_constructed_run():
     fe = safety.formation_error(node_d)
     np.testing.assert_allclose(fe, [0.2, 1.05, 0.55, 0.15, 0.15, 0.1])
     vel = np.zeros((6, 3, 3))
-    vel[3, 0, 0] = 1.0  # still moving at t = 3 s: not re-formed until t = 4 s
+    vel[3, 0, 0] = 1.0  # still moving at t = 3 s: re-formed for good from t = 4 s
     alive = np.ones((6, 3), bool)
+    # t = 1: node 2 at 2.0 m; t = 2: 1.0 m; t = 3: held but agent 0 moving; t = 4 on: ok
     assert safety.reform_time(time, vel, alive, node_d, 1.0, 0.5, 0.05) == 3.0
     assert safety.reform_time(time, vel, alive, node_d + 5, 1.0, 0.5, 0.05) == -1.0
+    calm = np.zeros((6, 3, 3))
+    assert safety.reform_time(time, calm, alive, np.full((6, 2), 0.1), 2.0, 0.5, 0.05) == 0.0
 
 
 def test_stuck_agent_detector_fires_on_a_lonely_rest_far_from_the_nodes():

@@ -13,8 +13,8 @@ Inputs follow :mod:`quadswarm_cli.multiagent.metrics`: ``time (T,)`` s,
 * **Formation error**: the mean over active nodes of the distance from the node
   to its nearest live agent, per frame (:func:`formation_error`).
 * **Time to re-form** after a failure: from the failure until every active
-  node is occupied and every live agent is slower than the settle speed
-  (:func:`reform_time`; -1 if that never happens).
+  node is occupied and every live agent is slower than the settle speed, for
+  the rest of the run (:func:`reform_time`; -1 if the run does not end so).
 * **Algebraic connectivity**: ``lambda_2`` of the Laplacian of the
   communication graph of the live agents (edges between agents within the
   communication radius; every pair without one), per sampled frame
@@ -64,14 +64,20 @@ def formation_error(node_distance: np.ndarray) -> np.ndarray:
 def reform_time(time: np.ndarray, vel: np.ndarray, alive: np.ndarray,
                 node_distance: np.ndarray, failure_time: float, occupancy_radius: float,
                 settle_speed: float) -> float:
-    """Seconds from ``failure_time`` to the first recorded frame at which every active
+    """Seconds from ``failure_time`` until the swarm has re-formed for good: the start of
+    the final stretch of recorded frames (to the end of the run) in which every active
     node has a live agent within ``occupancy_radius`` and every live agent is slower
-    than ``settle_speed``; -1 if no frame after the failure is so."""
+    than ``settle_speed``; -1 if the run does not end so. A failure that disturbs
+    nothing re-forms in 0 s."""
     speed = np.linalg.norm(vel, axis=-1)
     calm = np.all((speed < settle_speed) | ~alive, axis=1)
     held = np.all(np.isnan(node_distance) | (node_distance <= occupancy_radius), axis=1)
-    ok = np.flatnonzero((time >= failure_time) & calm & held)
-    return float(time[ok[0]] - failure_time) if ok.size else -1.0
+    ok = calm & held & (time >= failure_time)
+    if not ok.size or not ok[-1]:
+        return -1.0
+    bad = np.flatnonzero(~ok)
+    first = bad[-1] + 1 if bad.size else 0
+    return float(max(time[first] - failure_time, 0.0))
 
 
 def _laplacian_lambda2(points: np.ndarray, radius: float | None) -> float:

@@ -607,6 +607,35 @@ def centroid_distance(time: np.ndarray, distance: np.ndarray, title: str = "") -
     return fig
 
 
+def reform_vs_failure(failure_time: np.ndarray, reform_time: np.ndarray,
+                      failure_agent: np.ndarray, title: str = "") -> Figure:
+    """Time to re-form against the failure time, one dot per run, one colour per failing
+    agent (Agent i+1 for index i); runs that never re-formed (``reform_time < 0``)
+    are drawn as crosses on the x axis.
+
+    Parameters
+    ----------
+    failure_time, reform_time : (R,) s; failure_agent : (R,) 0-based indices.
+    """
+    fig = _figure(7.5, 4.5)
+    ax = fig.add_subplot()
+    done = reform_time >= 0
+    for a in np.unique(failure_agent):
+        sel = failure_agent == a
+        ax.plot(failure_time[sel & done], reform_time[sel & done], "o", ms=5,
+                label=f"Agent {int(a) + 1} fails")
+        if (sel & ~done).any():
+            ax.plot(failure_time[sel & ~done], np.zeros((sel & ~done).sum()), "x", ms=7,
+                    color=ax.lines[-1].get_color(), label=f"Agent {int(a) + 1}: never")
+    ax.set_ylim(bottom=0)
+    ax.set_xlabel("failure time [s]")
+    ax.set_ylabel("time to re-form [s]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+    ax.set_title(title)
+    return fig
+
+
 def _limits(*arrays: np.ndarray) -> list[tuple[float, float]]:
     """Padded (lo, hi) per component over every finite point of ``arrays (..., 3)``."""
     pts = np.concatenate([a.reshape(-1, 3) for a in arrays if a is not None and a.size])

@@ -137,13 +137,16 @@ def read_header(path: str | Path, kinds: tuple[str, ...] = FILE_KINDS,
 
 #: the swarm metrics a sweep summary averages over seeds
 SWARM_SUMMARY = ("min_separation", "collisions", "nodes_occupied", "settle_time",
-                 "final_nn_median", "final_centroid_distance")
+                 "final_nn_median", "final_centroid_distance", "ellipsoid_clearance",
+                 "formation_error", "lambda2_min", "stuck_agents", "reform_time")
 
 
 def read_summary(path: str | Path) -> dict[str, float]:
     """The few numbers a sweep summary or a table needs from a finished file, read
     without loading its arrays: tune, the best gains by name and ``best_cost``; swarm,
-    the scalar metrics of :data:`SWARM_SUMMARY`; simulate, ``cost``."""
+    the scalar metrics of :data:`SWARM_SUMMARY`, ``expect:<check>`` (1 met, 0 not) for
+    every expectation, and the first failure's ``failure_agent`` and ``failure_time``;
+    simulate, ``cost``."""
     p = Path(path)
     with open_h5(p) as f:
         kind = str(f.attrs["kind"])
@@ -156,7 +159,15 @@ def read_summary(path: str | Path) -> dict[str, float]:
                     "best_cost": float(f["best/cost"].attrs["total"])}
         if kind == "swarm":
             m = schema.read_attrs(f["metrics"])
-            return {k: float(m[k]) for k in SWARM_SUMMARY if k in m}
+            out = {k: float(m[k]) for k in SWARM_SUMMARY if k in m}
+            if "expect" in f:
+                names = schema.strings(f["expect/name"])
+                out |= {f"expect:{n}": float(ok)
+                        for n, ok in zip(names, f["expect/ok"][...], strict=True)}
+            if f["events/failure_time"].shape[0]:
+                out["failure_agent"] = float(f["events/failure_agent"][0])
+                out["failure_time"] = float(f["events/failure_time"][0])
+            return out
         return {"cost": float(f["cost"].attrs["total"])}
 
 

@@ -27,7 +27,7 @@ from quadswarm_cli.sweep.aggregate import write_sweep_summary
 from quadswarm_cli.sweep.engine import Engine, EngineName, SyncEngine, open_engine
 from quadswarm_cli.sweep.index import INDEX_NAME, IndexRow, write_index
 from quadswarm_cli.sweep.registry import RUNNERS, RunKind
-from quadswarm_cli.sweep.spec import RunSpec, SweepPlan, plan_sweep
+from quadswarm_cli.sweep.spec import RunSpec, SweepPlan, overrides_json, plan_sweep
 from quadswarm_cli.sweep.task import RunError, RunResult, RunTask, execute_run, existing_result
 
 RunState = Literal["done", "outdated", "resume", "new"]
@@ -150,7 +150,8 @@ def _settle_outdated(plan: SweepPlan, sweep_dir: Path, policy: OutdatedPolicy) -
 
 
 def _row(run: RunSpec) -> IndexRow:
-    return IndexRow(hash=run.hash, overrides=run.key, seed=run.seed)
+    return IndexRow(hash=run.hash, overrides=run.key, seed=run.seed,
+                    drawn=overrides_json(run.drawn) if run.drawn else "")
 
 
 def _finish_row(row: IndexRow, result: RunResult) -> None:

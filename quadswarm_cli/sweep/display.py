@@ -10,7 +10,7 @@ from rich.table import Table
 
 from quadswarm_cli.report.progress import CountColumn, LiveProgress
 from quadswarm_cli.sweep.aggregate import SummaryRow
-from quadswarm_cli.sweep.spec import RunSpec, SweepPlan
+from quadswarm_cli.sweep.spec import RunSpec, SweepPlan, overrides_label
 
 STATE_TEXT = {"done": "done (skip)", "outdated": "outdated (other version)",
               "resume": "resume", "new": "new"}
@@ -24,10 +24,15 @@ def plan_table(plan: SweepPlan, states: dict[str, str] | None = None) -> Table:
     t.add_column("hash")
     t.add_column("overrides")
     t.add_column("seed", justify="right")
+    drawn = any(r.drawn for r in plan.runs)
+    if drawn:
+        t.add_column("drawn")
     if states is not None:
         t.add_column("state")
     for i, r in enumerate(plan.runs, 1):
         cells = [str(i), r.hash, r.label, "" if r.seed is None else str(r.seed)]
+        if drawn:
+            cells.append(overrides_label(r.drawn))
         if states is not None:
             cells.append(STATE_TEXT.get(states.get(r.hash, ""), ""))
         t.add_row(*cells)

@@ -5,7 +5,8 @@ seed), ``seed``, ``status`` (``done``, ``failed`` or ``pending``),
 ``elapsed_s`` (the run's compute time), ``best_cost``, ``error``, and where
 it ran: ``worker_host``, ``worker_pid``, ``python``, ``numpy``, ``numba``,
 ``numba_threads`` (threads of the run's numba kernels), and
-``quadswarm_version``, the version that made the run's file.
+``quadswarm_version``, the version that made the run's file, and ``drawn``
+(JSON: the values a ``draw:`` sweep drew for the run's seed).
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ class IndexRow:
     numba: str = ""
     numba_threads: int | None = None
     quadswarm_version: str = ""
+    drawn: str = ""
 
     def set_worker(self, worker: dict[str, object]) -> None:
         self.worker_host = str(worker.get("host", ""))
@@ -92,5 +94,6 @@ def read_index(path: Path) -> list[IndexRow]:
                 python=d.get("python", ""), numpy=d.get("numpy", ""),
                 numba=d.get("numba", ""), numba_threads=num(d.get("numba_threads", ""), int),
                 quadswarm_version=d.get("quadswarm_version", ""),
+                drawn=d.get("drawn", ""),
             ))
     return out

@@ -11,12 +11,22 @@ A sweep YAML (validated here, unknown keys are errors)::
       - {signals.mode: coupled, cost.kind: full}
       - {signals.mode: coupled, cost.kind: mse}
     seeds: 5                     # a count (seeds 0..n-1) or a list; default: the base's seed
+    draw:                        # values drawn per seed (optional; Monte-Carlo studies)
+      events.failures: [{agent: {integers: [0, 4]}, time: {uniform: [10.0, 50.0]}}]
 
-Every run is ``base`` + ``set`` + one combination + one grid point + ``seed``,
-applied with the same ``key.path=value`` overrides as ``--set`` and validated
-like a config file, all before anything runs. A run is named by the hash of
-its normalised config (which includes the seed), so equal configs share one
-result file.
+Every run is ``base`` + ``set`` + one combination + one grid point + the
+values drawn for its seed + ``seed`` (for kinds that have one), applied with
+the same ``key.path=value`` overrides as ``--set`` and validated like a config
+file, all before anything runs. A run is named by the hash of its normalised
+config (which includes the seed), so equal configs share one result file.
+
+``draw`` values are YAML values in which a mapping with exactly one key
+``uniform: [lo, hi]`` (a float), ``integers: [lo, hi]`` (an int, ``lo <= n <
+hi``), ``normal: [mean, std]`` or ``choice: [a, b, ...]`` is replaced by a draw
+from a generator seeded by the run's seed alone (:func:`draw_values`), so run
+``seed = s`` draws the same values in every sweep. Drawn values are part of a
+run, not of its configuration: seeds with different draws are summarised
+together.
 """
 
 from __future__ import annotations
@@ -25,7 +35,7 @@ import hashlib
 import itertools
 import json
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -66,6 +76,61 @@ class SweepFile(BaseModel):
     seeds: StrictInt | Annotated[list[Annotated[StrictInt, Field(ge=0)]],
                                  Field(min_length=1)] | None = Field(
         None, description="a count n (seeds 0..n-1) or a list of seeds")
+    draw: dict[KeyPath, Any] = Field(
+        default_factory=dict, description="key.path: value with distributions, drawn per seed")
+
+
+#: distributions a ``draw:`` value may contain: name -> (draw, what its list holds)
+DISTRIBUTIONS = ("uniform", "integers", "normal", "choice")
+#: first word of every draw generator's seed (so draws differ from the run's own RNG)
+DRAW_SALT = 0x5EED_D2A3
+#: nesting of a draw template, at most
+_DRAW_DEPTH = 16
+
+
+def _draw(template: Any, rng: Any, where: str, depth: int = 0) -> Any:
+    """``template`` with every distribution mapping replaced by a draw."""
+    if depth > _DRAW_DEPTH:
+        raise ConfigError(f"nested deeper than {_DRAW_DEPTH}", path=where)
+    if isinstance(template, dict) and len(template) == 1 and next(iter(template)) in \
+            DISTRIBUTIONS:
+        (name, args), = template.items()
+        if name == "choice":
+            if not isinstance(args, list) or not args:
+                raise ConfigError("choice: expected a non-empty list of values", path=where)
+            return args[int(rng.integers(len(args)))]
+        if (not isinstance(args, list) or len(args) != 2
+                or not all(isinstance(a, (int, float)) and not isinstance(a, bool)
+                           for a in args)):
+            raise ConfigError(f"{name}: expected a list of two numbers, got {args!r:.80}",
+                              path=where)
+        lo, hi = args
+        if name == "uniform":
+            if not lo < hi:
+                raise ConfigError(f"uniform: [lo, hi] needs lo < hi (got {args})", path=where)
+            return float(rng.uniform(lo, hi))
+        if name == "normal":
+            if not hi > 0:
+                raise ConfigError(f"normal: [mean, std] needs std > 0 (got {args})",
+                                  path=where)
+            return float(rng.normal(lo, hi))
+        if not (isinstance(lo, int) and isinstance(hi, int) and lo < hi):
+            raise ConfigError(f"integers: [lo, hi] needs integers lo < hi (got {args})",
+                              path=where)
+        return int(rng.integers(lo, hi))
+    if isinstance(template, dict):
+        return {k: _draw(v, rng, f"{where}.{k}", depth + 1) for k, v in template.items()}
+    if isinstance(template, list):
+        return [_draw(v, rng, f"{where}.{i}", depth + 1) for i, v in enumerate(template)]
+    return template
+
+
+def draw_values(draw: Mapping[str, Any], seed: int) -> dict[str, Any]:
+    """The values of ``draw`` for run ``seed`` (key order kept)."""
+    import numpy as np
+
+    rng = np.random.default_rng([DRAW_SALT, seed])
+    return {k: _draw(v, rng, f"draw.{k}") for k, v in draw.items()}
 
 
 @dataclass(frozen=True)
@@ -85,6 +150,7 @@ class RunSpec:
     config: BaseModel
     config_yaml: str
     hash: str
+    drawn: dict[str, Any] = field(default_factory=dict)
 
     @property
     def label(self) -> str:
@@ -145,6 +211,9 @@ def _check_keys(spec: SweepFile, source: str | None) -> None:
     places: list[tuple[str, str]] = [(k, "set") for k in spec.fixed]
     places += [(k, "grid") for k in spec.grid]
     places += [(k, "combinations") for k in {k for c in spec.combinations for k in c}]
+    places += [(k, "draw") for k in spec.draw]
+    if spec.draw and spec.seeds is None:
+        raise ConfigError("draw: needs seeds: (one draw per seed)", path="draw", source=source)
     for key, where in places:
         if key == "seed" or key.startswith("seed."):
             raise ConfigError("set the seeds with `seeds:` (a count or a list), not as a key",
@@ -234,10 +303,20 @@ def plan_sweep(data: Mapping[str, Any], *, source: str | None = None,
     for point in _points(spec):
         varying = [f"{k}={format_value(v)}" for k, v in point.items()]
         for seed in _seeds(spec, source):
-            sets = (*fixed, *varying, *([] if seed is None else [f"seed={seed}"]))
+            try:
+                drawn = draw_values(spec.draw, seed) if seed is not None and spec.draw else {}
+            except ConfigError as exc:
+                raise ConfigError(exc.message, path=exc.path, source=source) from None
+            sets = (*fixed, *varying, *(f"{k}={format_value(v)}" for k, v in drawn.items()))
             what = overrides_label(point) + ("" if seed is None else f" seed={seed}")
             try:
                 cfg = validate(apply_overrides(base, list(sets), base_source), base_source)
+                if seed is not None and "seed" in type(cfg).model_fields:
+                    sets = (*sets, f"seed={seed}")
+                    cfg = validate(apply_overrides(base, list(sets), base_source), base_source)
+                elif seed is not None and not drawn:
+                    raise ConfigError(f"kind {getattr(cfg, 'kind', '?')!r} has no seed: "
+                                      "seeds: only with draw:", path="seeds")
             except ConfigError as exc:
                 invalid.append(f"run {what}: " + exc.message.replace("\n", "\n  "))
                 continue
@@ -253,7 +332,7 @@ def plan_sweep(data: Mapping[str, Any], *, source: str | None = None,
             seen.add(digest)
             runs.append(RunSpec(overrides=dict(point), seed=getattr(cfg, "seed", seed),
                                 sets=sets, kind=kind, config=cfg, config_yaml=text,
-                                hash=digest))
+                                hash=digest, drawn=drawn))
     if invalid:
         more = len(invalid) - _MAX_QUOTED
         text = "\n  ".join(invalid[:_MAX_QUOTED]) + (f"\n  (and {more} more)" if more > 0 else "")
