@@ -2,22 +2,27 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
-from quadswarm_cli.config.common import CostConfig
-from quadswarm_cli.config.experiments import cost_of
+from quadswarm_cli.config.common import Bounds, CostConfig
+from quadswarm_cli.config.experiments import bounds_of, cost_of, setup_of
+from quadswarm_cli.config.loader import load
 from quadswarm_cli.flight.params import make_vehicle
 from quadswarm_cli.tuning.cost import (
     CostSettings,
     FlightSetup,
     evaluate,
+    evaluate_reference,
     rise_time,
     steady_state,
 )
 
 from .conftest import THESIS_COUPLED
 
+ROOT = Path(__file__).resolve().parents[1]
 P = make_vehicle()
 GAINS = np.array(list(THESIS_COUPLED.values()))
 
@@ -82,3 +87,63 @@ def test_a_diverging_flight_costs_the_finite_penalty():
     np.testing.assert_array_equal(ev.total, 1234.0)
     for w in ev.weighted.values():
         assert np.all(np.isfinite(w))
+
+
+def _assert_same_evaluation(a, b, rtol=1e-12):
+    np.testing.assert_allclose(a.total, b.total, rtol=rtol, atol=0)
+    assert a.terms.keys() == b.terms.keys()
+    for term in b.terms:
+        np.testing.assert_allclose(a.terms[term], b.terms[term], rtol=rtol, atol=0, err_msg=term)
+        np.testing.assert_allclose(a.weighted[term], b.weighted[term], rtol=rtol, atol=0)
+    np.testing.assert_array_equal(a.settled, b.settled)
+    np.testing.assert_array_equal(a.diverged, b.diverged)
+    assert a.simulations == b.simulations
+    assert a.responses.keys() == b.responses.keys()
+    for test in b.responses:
+        for x, y in zip(a.responses[test], b.responses[test], strict=True):
+            np.testing.assert_array_equal(x, y)
+
+
+def _random_gains(lower, upper, n, seed):
+    x = lower + (upper - lower) * np.random.default_rng(seed).random((n, 8))
+    # one gain set that diverges under the coupled step (large steps, weak damping)
+    x[0] = [200.0, 30.0, 30.0, 30.0, 0.05, 0.05, 10.0, 10.0]
+    return x
+
+
+@pytest.mark.parametrize("config", sorted(p.name for p in ROOT.glob("configs/pso_*.yaml")))
+def test_fused_costs_equal_the_recorded_reference_for_shipped_configs(config):
+    # the in-kernel metrics against the plain definition: record, then numpy
+    cfg = load(ROOT / "configs" / config, ["simulation.t_f=2.5"])
+    setup, cost = setup_of(cfg), cost_of(cfg.cost)
+    lower, upper = bounds_of(cfg.bounds)
+    x = _random_gains(lower, upper, 7, seed=len(config))
+    _assert_same_evaluation(evaluate(x, setup, cost), evaluate_reference(x, setup, cost))
+    _assert_same_evaluation(evaluate(x[1:3], setup, cost, responses=True),
+                            evaluate_reference(x[1:3], setup, cost, responses=True))
+
+
+@pytest.mark.parametrize("law,integrator,mode,amplitude", [
+    (0.0, "euler", "decoupled", 1.0), (0.1, "rk4", "decoupled", 1.0),
+    (0.1, "euler", "coupled", 1.0), (0.0, "rk4", "coupled", 2.0),  # 2 rad: every flight flips
+])
+def test_fused_costs_equal_the_reference_for_every_law_and_integrator(
+        law, integrator, mode, amplitude):
+    from quadswarm_cli.flight.signals import SignalSpec
+
+    setup = FlightSetup(P, t_f=2.0, boundary_layer=law, integrator=integrator, mode=mode,
+                        signals=SignalSpec(step_amplitude=amplitude))
+    x = _random_gains(*bounds_of(Bounds()), 5, seed=3)
+    for cost in (cost_of(CostConfig()), CostSettings(kind="mse", alpha_mse=np.arange(1.0, 5.0))):
+        a, b = evaluate(x, setup, cost), evaluate_reference(x, setup, cost)
+        _assert_same_evaluation(a, b)
+        assert a.diverged.all() == (amplitude > 1.5)
+
+
+def test_fused_costs_equal_the_reference_for_the_thesis_gains():
+    cfg = load(ROOT / "configs" / "thesis_gains.yaml")
+    setup, cost = setup_of(cfg), cost_of(cfg.cost)
+    a = evaluate(GAINS, setup, cost)
+    b = evaluate_reference(GAINS, setup, cost)
+    _assert_same_evaluation(a, b)
+    assert a.total[2] == pytest.approx(23.0496, abs=1e-4)  # the README's J of Table 3.1

@@ -73,8 +73,50 @@ class FlightResult:
         return self.diverged_step >= 0
 
 
+@numba.njit(cache=True, error_model="numpy")
+def _flight_stats(ybuf, ref, ua_sum, abs_e, sq_e, rate_dt, dt, hold, rise_fraction, f_out, i_out):
+    """The statistics of one flight from its channel samples ``ybuf (T, 4)``.
+
+    ``abs_e``, ``sq_e``, ``ua_sum`` (4,) are the sums accumulated in flight; the
+    steady state and the rise need the whole response and are found here, in
+    the order and with the operations of :mod:`quadswarm_cli.tuning.cost`
+    (``steady_state``, ``rise_time``), so the numbers are the same to the bit.
+    """
+    T = ybuf.shape[0]
+    for c in range(4):
+        last_fast = -1
+        for k in range(T - 1):
+            if abs(ybuf[k + 1, c] - ybuf[k, c]) >= rate_dt:
+                last_fast = k
+        k_ss = last_fast + 1
+        settled = (T - 1 - k_ss) * dt >= hold
+        if settled:
+            tail = ybuf[T - 1, c]
+            for k in range(T - 2, k_ss - 1, -1):
+                tail += ybuf[k, c]
+            y_ss = tail / (T - k_ss)
+        else:
+            y_ss = ybuf[T - 1, c]
+        direction = 1.0 if y_ss >= 0 else -1.0
+        level = rise_fraction * abs(y_ss)
+        k_rise = -1
+        for k in range(T):
+            if ybuf[k, c] * direction >= level:
+                k_rise = k
+                break
+        f_out[0, c] = abs_e[c]
+        f_out[1, c] = sq_e[c]
+        f_out[2, c] = ua_sum[c]
+        f_out[3, c] = y_ss
+        f_out[4, c] = ref[T - 1, c, 0]
+        i_out[0, c] = k_ss
+        i_out[1, c] = 1 if settled else 0
+        i_out[2, c] = k_rise
+
+
 @numba.njit(parallel=True, cache=True, error_model="numpy")
-def _fly_kernel(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, y, u, div_step):
+def _fly_kernel(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record, y, u, div_step,
+                stats, rate_dt, hold, rise_fraction, f_stats, i_stats):
     for b in numba.prange(gains.shape[0]):
         s = x0[b].copy()
         ref = table[group[b]]
@@ -86,6 +128,11 @@ def _fly_kernel(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, y, u, d
         k4 = np.empty(12)
         tmp = np.empty(12)
         old = np.empty(12)
+        yk = np.empty(4)
+        abs_e = np.zeros(4)
+        sq_e = np.zeros(4)
+        ua_sum = np.zeros(4)
+        ybuf = np.empty((n_steps + 1 if stats else 0, 4))
         Wr = 0.0  # hover: all rotors equal
         frozen = False
         div_step[b] = -1
@@ -96,12 +143,22 @@ def _fly_kernel(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, y, u, d
             else:
                 _smc_inputs(s, ref[k], gains[b], Wr, phi_b, p, U)
                 Wr = _rotor_map(U, p, Ua)
-            y[b, k, 0] = s[5]
-            y[b, k, 1] = s[0]
-            y[b, k, 2] = s[1]
-            y[b, k, 3] = s[2]
-            for c in range(4):
-                u[b, k, c] = Ua[c]
+            yk[0] = s[5]
+            yk[1] = s[0]
+            yk[2] = s[1]
+            yk[3] = s[2]
+            if record:
+                for c in range(4):
+                    y[b, k, c] = yk[c]
+                    u[b, k, c] = Ua[c]
+            if stats:
+                for c in range(4):
+                    ybuf[k, c] = yk[c]
+                    e = yk[c] - ref[k, c, 0]
+                    sq_e[c] += e * e
+                    if k < n_steps:  # left Riemann sums
+                        abs_e[c] += abs(e)
+                        ua_sum[c] += abs(Ua[c])
             if frozen or k == n_steps:
                 continue
             old[:] = s
@@ -113,6 +170,9 @@ def _fly_kernel(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, y, u, d
                 s[:] = old
                 frozen = True
                 div_step[b] = k + 1
+        if stats:
+            _flight_stats(ybuf, ref, ua_sum, abs_e, sq_e, rate_dt, dt, hold, rise_fraction,
+                          f_stats[b], i_stats[b])
 
 
 def _fly_reference(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, y, u, div_step):
@@ -149,6 +209,18 @@ def n_steps_for(t_f: float, dt: float) -> int:
     return int(round(t_f / dt))
 
 
+def _batch(gains, table, group, x0):
+    """The kernels' arguments as contiguous float64/int64 arrays, checked."""
+    gains = np.ascontiguousarray(gains, dtype=np.float64)
+    B = gains.shape[0]
+    table = np.ascontiguousarray(table, dtype=np.float64)
+    group = np.ascontiguousarray(np.broadcast_to(group, (B,)), dtype=np.int64)
+    if group.size and (group.min() < 0 or group.max() >= table.shape[0]):
+        raise ValueError("group index outside the reference table")
+    x0 = np.zeros((B, 12)) if x0 is None else np.ascontiguousarray(x0, dtype=np.float64)
+    return gains, table, group, x0
+
+
 def fly(
     gains: np.ndarray,
     table: np.ndarray,
@@ -182,23 +254,108 @@ def fly(
         0 for ``sgn`` (the thesis); > 0 for ``sat(s / boundary_layer)``.
     engine : "numba" (compiled, parallel over the batch) or "numpy" (reference).
     """
-    gains = np.ascontiguousarray(gains, dtype=np.float64)
+    gains, table, group, x0 = _batch(gains, table, group, x0)
     B = gains.shape[0]
-    table = np.ascontiguousarray(table, dtype=np.float64)
-    group = np.ascontiguousarray(np.broadcast_to(group, (B,)), dtype=np.int64)
-    if group.size and (group.min() < 0 or group.max() >= table.shape[0]):
-        raise ValueError("group index outside the reference table")
-    x0 = np.zeros((B, 12)) if x0 is None else np.ascontiguousarray(x0, dtype=np.float64)
     n_steps = table.shape[1] - 1
     y = np.empty((B, n_steps + 1, 4))
     u = np.empty((B, n_steps + 1, 4))
     div_step = np.empty(B, dtype=np.int64)
-    run = _fly_kernel if engine == "numba" else _fly_reference
-    run(gains, table, group, x0, vehicle, float(dt), n_steps, integrator == "rk4",
-        float(boundary_layer), y, u, div_step)
+    args = (gains, table, group, x0, vehicle, float(dt), n_steps, integrator == "rk4",
+            float(boundary_layer))
+    if engine == "numba":
+        _fly_kernel(*args, True, y, u, div_step, False, 0.0, 0.0, 0.0,
+                    np.empty((B, 0, 4)), np.empty((B, 0, 4), dtype=np.int64))
+    else:
+        _fly_reference(*args, y, u, div_step)
     time = np.arange(n_steps + 1) * float(dt)
     return FlightResult(time=time, y=y.transpose(1, 0, 2), u=u.transpose(1, 0, 2),
                         diverged_step=div_step)
+
+
+@dataclass(frozen=True)
+class FlightStats:
+    """What the tuning costs need of each flight, accumulated while it flies.
+
+    Per vehicle and channel ``[z, phi, theta, psi]``, with ``e = y - y_d``, ``y_d``
+    the reference value, and samples ``k = 0 .. T-1``:
+
+    Attributes
+    ----------
+    abs_error : (B, 4)
+        ``sum_{k < T-1} |e_k|`` (m or rad; times ``dt``: the left Riemann integral).
+    sq_error : (B, 4)
+        ``sum_k e_k^2`` over all T samples (m^2 or rad^2).
+    abs_input : (B, 4)
+        ``sum_{k < T-1} |U_k|`` of the applied inputs (N or N m; times ``dt``: the integral).
+    k_ss : (B, 4) int
+        Steady-state index: 1 + the last ``k`` with ``|y_{k+1} - y_k| >= rate dt``, else 0.
+    settled : (B, 4) bool
+        ``(T - 1 - k_ss) dt >= hold``.
+    y_ss : (B, 4)
+        Mean of ``y`` over ``[k_ss, T)`` if settled, else the final value.
+    y_d_final : (B, 4)
+        The reference value at the last sample.
+    k_rise : (B, 4) int
+        First ``k`` with ``y_k sign(y_ss) >= fraction |y_ss|`` (``sign(0) = +1``), or -1.
+    diverged_step : (B,) int
+        As in :class:`FlightResult`.
+    """
+
+    abs_error: np.ndarray
+    sq_error: np.ndarray
+    abs_input: np.ndarray
+    k_ss: np.ndarray
+    settled: np.ndarray
+    y_ss: np.ndarray
+    y_d_final: np.ndarray
+    k_rise: np.ndarray
+    diverged_step: np.ndarray
+
+
+def fly_stats(
+    gains: np.ndarray,
+    table: np.ndarray,
+    group: np.ndarray,
+    vehicle: Vehicle,
+    *,
+    steady_rate: float,
+    steady_hold: float,
+    rise_fraction: float,
+    dt: float = 1e-3,
+    x0: np.ndarray | None = None,
+    integrator: Integrator = "rk4",
+    boundary_layer: float = 0.0,
+    record: bool = False,
+) -> tuple[FlightStats, FlightResult | None]:
+    """Fly like :func:`fly` (numba engine) and accumulate :class:`FlightStats` in flight.
+
+    Nothing of size ``(T, B, 4)`` is stored unless ``record`` is true, in which
+    case the recorded :class:`FlightResult` is returned too (else None).
+    ``steady_rate`` (1/s), ``steady_hold`` (s) and ``rise_fraction`` define
+    ``k_ss``, ``settled`` and ``k_rise``.
+    """
+    gains, table, group, x0 = _batch(gains, table, group, x0)
+    B = gains.shape[0]
+    n_steps = table.shape[1] - 1
+    T = n_steps + 1 if record else 0
+    y = np.empty((B, T, 4))
+    u = np.empty((B, T, 4))
+    div_step = np.empty(B, dtype=np.int64)
+    f_stats = np.empty((B, 5, 4))
+    i_stats = np.empty((B, 3, 4), dtype=np.int64)
+    _fly_kernel(gains, table, group, x0, vehicle, float(dt), n_steps, integrator == "rk4",
+                float(boundary_layer), record, y, u, div_step, True, steady_rate * dt,
+                float(steady_hold), float(rise_fraction), f_stats, i_stats)
+    stats = FlightStats(
+        abs_error=f_stats[:, 0], sq_error=f_stats[:, 1], abs_input=f_stats[:, 2],
+        y_ss=f_stats[:, 3], y_d_final=f_stats[:, 4], k_ss=i_stats[:, 0],
+        settled=i_stats[:, 1].astype(bool), k_rise=i_stats[:, 2], diverged_step=div_step,
+    )
+    flights = None
+    if record:
+        flights = FlightResult(time=np.arange(n_steps + 1) * float(dt), y=y.transpose(1, 0, 2),
+                               u=u.transpose(1, 0, 2), diverged_step=div_step)
+    return stats, flights
 
 
 _position_loop = _jit(model.position_loop)

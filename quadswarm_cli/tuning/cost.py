@@ -25,9 +25,18 @@ import numpy as np
 
 from quadswarm_cli.flight.params import Vehicle
 from quadswarm_cli.flight.signals import Mode, SignalSpec, reference_table, signal_sets
-from quadswarm_cli.flight.simulate import Engine, FlightResult, Integrator, fly, n_steps_for
+from quadswarm_cli.flight.simulate import (
+    Engine,
+    FlightResult,
+    Integrator,
+    fly,
+    fly_stats,
+    n_steps_for,
+)
 
 TERMS: tuple[str, ...] = ("tau", "E", "T", "W", "V")
+#: ``tau`` is the first time the step response reaches this fraction of ``y_ss``.
+RISE_FRACTION = 0.632
 
 
 @dataclass(frozen=True)
@@ -108,7 +117,7 @@ def steady_state(y: np.ndarray, dt: float, rate: float, hold: float):
 def rise_time(y: np.ndarray, y_ss: np.ndarray, dt: float, settled: np.ndarray, penalty: float):
     """``tau``: first time ``y (T, B, C)`` reaches ``0.632 y_ss`` (B, C), s."""
     direction = np.where(y_ss >= 0, 1.0, -1.0)
-    reached = y * direction >= 0.632 * np.abs(y_ss)
+    reached = y * direction >= RISE_FRACTION * np.abs(y_ss)
     ok = reached.any(axis=0) & settled & (np.abs(y_ss) > 0)
     return np.where(ok, np.argmax(reached, axis=0) * dt, penalty)
 
@@ -123,64 +132,82 @@ def _channel_view(a: np.ndarray, n: int, groups: list[int]) -> np.ndarray:
     return np.stack([a[:, groups[c], :, c] for c in range(4)], axis=-1)
 
 
-def fly_gains(gains: np.ndarray, setup: FlightSetup, tests: tuple[str, ...] = ("step", "sine")):
-    """Fly N gain sets through the mode's signal sets of the given tests.
+def _flight_plan(gains: np.ndarray, setup: FlightSetup, tests: tuple[str, ...]):
+    """The flights that fly N gain sets through the mode's signal sets of ``tests``.
 
-    Returns ``(result, sets)`` where ``result`` holds ``G*N`` flights laid out
-    group-major (flight ``g*N + j`` is gain set j on signal set g) and ``sets``
-    is the list of ``(test, active)`` used.
+    Returns ``(tiled (G*N, 8), table (G, T, 4, 3), group (G*N,), sets)``: flight
+    ``g*N + j`` is gain set j on signal set g, and ``sets`` the ``(test, active)`` used.
     """
-    gains = np.atleast_2d(np.asarray(gains, dtype=np.float64))
     n = gains.shape[0]
-    sets = [s for s in signal_sets(setup.mode) if s[0] in tests]
-    table_all = reference_table(setup.mode, setup.signals, setup.time)
-    keep = [i for i, s in enumerate(signal_sets(setup.mode)) if s[0] in tests]
-    table = table_all[keep]
+    every = signal_sets(setup.mode)
+    keep = [i for i, s in enumerate(every) if s[0] in tests]
+    sets = [every[i] for i in keep]
+    table = reference_table(setup.mode, setup.signals, setup.time)[keep]
     group = np.repeat(np.arange(len(sets)), n)
-    result = fly(
-        np.tile(gains, (len(sets), 1)), table, group, setup.vehicle, dt=setup.dt,
-        integrator=setup.integrator, boundary_layer=setup.boundary_layer, engine=setup.engine,
-    )
-    return result, sets, table
+    return np.tile(gains, (len(sets), 1)), table, group, sets
+
+
+def _groups(sets, test: str) -> list[int]:
+    """For each channel, the signal set of ``test`` that commands it."""
+    return [next(g for g, (t, active) in enumerate(sets) if t == test and active[c])
+            for c in range(4)]
 
 
 def _per_channel(result: FlightResult, table: np.ndarray, sets, test: str, n: int):
     """y, u, y_d as (T, N, 4) for `test`, each channel from the flight commanding it."""
-    groups = []
-    for c in range(4):
-        groups.append(next(g for g, (t, active) in enumerate(sets) if t == test and active[c]))
+    groups = _groups(sets, test)
     y = _channel_view(result.y, n, groups)
     u = _channel_view(result.u, n, groups)
     yd = np.stack([table[groups[c], :, c, 0] for c in range(4)], axis=-1)[:, None, :]
     return y, u, yd
 
 
-def evaluate(
+def _tests(cost: CostSettings, responses: bool) -> tuple[str, ...]:
+    """The cost flies only what it needs (mse: the step test alone) unless responses are asked."""
+    return ("step",) if cost.kind == "mse" and not responses else ("step", "sine")
+
+
+def _diverged(diverged_step: np.ndarray, sets, n: int, cost: CostSettings) -> np.ndarray:
+    """(N,) bool: a flight that counts for the cost diverged (mse: the step flights only)."""
+    flights = (diverged_step >= 0).reshape(len(sets), n)
+    if cost.kind == "mse":
+        flights = flights[:sum(1 for s in sets if s[0] == "step")]
+    return flights.any(axis=0)
+
+
+def _finish(terms, settled, diverged, cost: CostSettings, simulations: int, kept) -> Evaluation:
+    """Weights, total and the divergence penalty, from the unweighted terms."""
+    if cost.kind == "mse":
+        weighted = {"mse": terms["mse"] * cost.alpha_mse}
+    else:
+        weighted = {k: v * np.asarray(cost.alpha.get(k, np.ones(4))) for k, v in terms.items()}
+    total = sum(w.sum(axis=1) for w in weighted.values())
+    total = np.where(diverged | ~np.isfinite(total), cost.divergence_penalty, total)
+    return Evaluation(total=total, terms=terms, weighted=weighted, settled=settled,
+                      diverged=diverged, simulations=simulations, responses=kept)
+
+
+def evaluate_reference(
     gains: np.ndarray, setup: FlightSetup, cost: CostSettings, responses: bool = False
 ) -> Evaluation:
-    """Cost (3.3) (``cost.kind == "full"``) or (3.5) (``"mse"``) of gain sets ``(N, 8)``.
+    """:func:`evaluate` computed the plain way: record every flight, then numpy metrics.
 
-    The cost flies only what it needs (the mse cost: the step test alone);
-    ``responses=True`` flies both tests and returns them.
+    The definition the fused kernel is held to (a test); also the ``numpy`` engine.
     """
     gains = np.atleast_2d(np.asarray(gains, dtype=np.float64))
     n = gains.shape[0]
     dt = setup.dt
-    tests = ("step",) if cost.kind == "mse" and not responses else ("step", "sine")
-    result, sets, table = fly_gains(gains, setup, tests)
+    tests = _tests(cost, responses)
+    tiled, table, group, sets = _flight_plan(gains, setup, tests)
+    result = fly(tiled, table, group, setup.vehicle, dt=dt, integrator=setup.integrator,
+                 boundary_layer=setup.boundary_layer, engine=setup.engine)
     y, u, yd = _per_channel(result, table, sets, "step", n)
     kept = {"step": (result.time, y, u, yd)}
     if "sine" in tests:
         kept["sine"] = (result.time, *_per_channel(result, table, sets, "sine", n))
-    if cost.kind == "mse":  # only the step flights count
-        n_step = sum(1 for s in sets if s[0] == "step")
-        diverged = result.diverged.reshape(len(sets), n)[:n_step].any(axis=0)
-    else:
-        diverged = result.diverged.reshape(len(sets), n).any(axis=0)
     _, y_ss, settled = steady_state(y, dt, cost.steady_rate, cost.steady_hold)
     if cost.kind == "mse":
         terms = {"mse": np.mean((y - yd) ** 2, axis=0)}
-        weighted = {"mse": terms["mse"] * cost.alpha_mse}
     else:
         _, ys, us, yds = kept["sine"]
         terms = {
@@ -190,9 +217,54 @@ def evaluate(
             "W": np.sum(np.abs(u)[:-1], axis=0) * dt,
             "V": np.sum(np.abs(us)[:-1], axis=0) * dt,
         }
-        weighted = {k: v * np.asarray(cost.alpha.get(k, np.ones(4))) for k, v in terms.items()}
-    total = sum(w.sum(axis=1) for w in weighted.values())
-    total = np.where(diverged | ~np.isfinite(total), cost.divergence_penalty, total)
-    return Evaluation(total=total, terms=terms, weighted=weighted, settled=settled,
-                      diverged=diverged, simulations=result.y.shape[1],
-                      responses=kept if responses else {})
+    return _finish(terms, settled, _diverged(result.diverged_step, sets, n, cost), cost,
+                   result.y.shape[1], kept if responses else {})
+
+
+def evaluate(
+    gains: np.ndarray, setup: FlightSetup, cost: CostSettings, responses: bool = False
+) -> Evaluation:
+    """Cost (3.3) (``cost.kind == "full"``) or (3.5) (``"mse"``) of gain sets ``(N, 8)``.
+
+    The cost flies only what it needs (the mse cost: the step test alone);
+    ``responses=True`` flies both tests and returns them. With the numba engine
+    the metrics are accumulated inside the flight kernel
+    (:func:`~quadswarm_cli.flight.simulate.fly_stats`) and responses are recorded
+    only when asked; the numbers equal :func:`evaluate_reference`'s.
+    """
+    if setup.engine != "numba":
+        return evaluate_reference(gains, setup, cost, responses)
+    gains = np.atleast_2d(np.asarray(gains, dtype=np.float64))
+    n = gains.shape[0]
+    dt = setup.dt
+    tiled, table, group, sets = _flight_plan(gains, setup, _tests(cost, responses))
+    stats, flights = fly_stats(
+        tiled, table, group, setup.vehicle, steady_rate=cost.steady_rate,
+        steady_hold=cost.steady_hold, rise_fraction=RISE_FRACTION, dt=dt,
+        integrator=setup.integrator, boundary_layer=setup.boundary_layer, record=responses,
+    )
+
+    def per_channel(a: np.ndarray, test: str) -> np.ndarray:
+        a = a.reshape(len(sets), n, 4)
+        return np.stack([a[g, :, c] for c, g in enumerate(_groups(sets, test))], axis=-1)
+
+    settled = per_channel(stats.settled, "step")
+    if cost.kind == "mse":
+        terms = {"mse": per_channel(stats.sq_error, "step") / setup.time.shape[0]}
+    else:
+        y_ss = per_channel(stats.y_ss, "step")
+        k_rise = per_channel(stats.k_rise, "step")
+        rose = (k_rise >= 0) & settled & (np.abs(y_ss) > 0)
+        terms = {
+            "tau": np.where(rose, k_rise * dt, cost.tau_penalty),
+            "E": np.abs(y_ss - per_channel(stats.y_d_final, "step")),
+            "T": per_channel(stats.abs_error, "sine") * dt,
+            "W": per_channel(stats.abs_input, "step") * dt,
+            "V": per_channel(stats.abs_input, "sine") * dt,
+        }
+    kept = {}
+    if responses:
+        kept["step"] = (flights.time, *_per_channel(flights, table, sets, "step", n))
+        kept["sine"] = (flights.time, *_per_channel(flights, table, sets, "sine", n))
+    return _finish(terms, settled, _diverged(stats.diverged_step, sets, n, cost), cost,
+                   tiled.shape[0], kept)
