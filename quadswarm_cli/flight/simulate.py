@@ -44,6 +44,22 @@ _rk4_step = _jit(_rebind(model.rk4_step, derivative=_derivative))
 _euler_step = _jit(_rebind(model.euler_step, derivative=_derivative))
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _advance(s, Ua, Wr, p, dt, use_rk4, work):
+    """The step both flight loops take: integrate ``s (12,)`` over ``dt`` with the
+    inputs ``Ua`` held; a state that diverges is restored and False is returned.
+    ``work (6, 12)`` is scratch."""
+    work[5] = s
+    if use_rk4:
+        _rk4_step(s, Ua, Wr, p, dt, work[0], work[1], work[2], work[3], work[4])
+    else:
+        _euler_step(s, Ua, Wr, p, dt, work[0])
+    if _diverged(s):
+        s[:] = work[5]
+        return False
+    return True
+
+
 @dataclass(frozen=True)
 class FlightResult:
     """Recorded closed-loop responses of a batch of B vehicles.
@@ -122,12 +138,7 @@ def _fly_kernel(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record,
         ref = table[group[b]]
         U = np.empty(4)
         Ua = np.zeros(4)
-        k1 = np.empty(12)
-        k2 = np.empty(12)
-        k3 = np.empty(12)
-        k4 = np.empty(12)
-        tmp = np.empty(12)
-        old = np.empty(12)
+        work = np.empty((6, 12))
         yk = np.empty(4)
         abs_e = np.zeros(4)
         sq_e = np.zeros(4)
@@ -161,13 +172,7 @@ def _fly_kernel(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record,
                         ua_sum[c] += abs(Ua[c])
             if frozen or k == n_steps:
                 continue
-            old[:] = s
-            if use_rk4:
-                _rk4_step(s, Ua, Wr, p, dt, k1, k2, k3, k4, tmp)
-            else:
-                _euler_step(s, Ua, Wr, p, dt, k1)
-            if _diverged(s):
-                s[:] = old
+            if not _advance(s, Ua, Wr, p, dt, use_rk4, work):
                 frozen = True
                 div_step[b] = k + 1
         if stats:
@@ -380,12 +385,7 @@ def position_controlled_step(states, u, gains, Wr, p, dt, phi_b, use_rk4, ok, Ua
     ref = np.zeros((4, 3))
     U = np.empty(4)
     Ua = np.empty(4)
-    k1 = np.empty(12)
-    k2 = np.empty(12)
-    k3 = np.empty(12)
-    k4 = np.empty(12)
-    tmp = np.empty(12)
-    old = np.empty(12)
+    work = np.empty((6, 12))
     floor = MIN_THRUST_FRACTION * p.g - p.g
     for i in range(states.shape[0]):
         if not ok[i]:
@@ -402,11 +402,4 @@ def position_controlled_step(states, u, gains, Wr, p, dt, phi_b, use_rk4, ok, Ua
         Wr[i] = _rotor_map(U, p, Ua)
         for c in range(4):
             Ua_out[i, c] = Ua[c]
-        old[:] = s
-        if use_rk4:
-            _rk4_step(s, Ua, Wr[i], p, dt, k1, k2, k3, k4, tmp)
-        else:
-            _euler_step(s, Ua, Wr[i], p, dt, k1)
-        if _diverged(s):
-            s[:] = old
-            ok[i] = False
+        ok[i] = _advance(s, Ua, Wr[i], p, dt, use_rk4, work)
