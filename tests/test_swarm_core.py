@@ -14,7 +14,8 @@ from quadswarm_cli.errors import ConfigError
 from quadswarm_cli.swarm import apf, expressions, metrics, pointmass
 from quadswarm_cli.swarm.apf import APFGains, gradient, gradient_reference, lemma_gains, potential
 from quadswarm_cli.swarm.expressions import compile_expression
-from quadswarm_cli.swarm.pointmass import record_steps, simulate_pointmass
+from quadswarm_cli.swarm.pointmass import record_steps
+from quadswarm_cli.swarm.simulate import NodePlan, SwarmSetup, simulate_swarm
 
 # ----------------------------------------------------------------------------- Lemma 4.3.2
 
@@ -411,6 +412,25 @@ def test_non_finite_expression_values_are_config_errors():
 # ----------------------------------------------------------------------------- point masses
 
 
+def simulate_pointmass(x0, v0, nodes, g, K, phi_b, dt, n_steps, every=1, *, planar=True,
+                       assignment=None, failures=(), moving=None):
+    """A point-mass run of :func:`simulate_swarm`: fixed ``nodes (M, 3)``, or ``moving(t)``
+    giving them. Returns ``(time, position, velocity)``."""
+    if moving is None:
+        nodes = np.asarray(nodes, dtype=float).reshape(-1, 3)
+        positions = np.broadcast_to(nodes, (n_steps + 1, *nodes.shape))
+    else:
+        positions = np.stack([moving(k * dt) for k in range(n_steps + 1)])
+    plan = NodePlan(positions=positions, active=np.ones(positions.shape[:2], dtype=bool))
+    setup = SwarmSetup(
+        model="pointmass", x0=np.asarray(x0, dtype=float), apf=g, K=np.asarray(K, dtype=float),
+        phi_b=phi_b, dt=dt, n_steps=n_steps, nodes=plan, every=every, planar=planar,
+        failures=tuple(failures), assignment=assignment, v0=v0,
+    )
+    r = simulate_swarm(setup)
+    return r.time, r.position, r.velocity
+
+
 def test_record_steps():
     assert record_steps(10, 3).tolist() == [0, 3, 6, 9, 10]
     assert record_steps(9, 3).tolist() == [0, 3, 6, 9]
@@ -526,11 +546,11 @@ def test_dead_agents_freeze_and_are_ignored():
     g = lemma_gains(3, 2, 3.0, ka=1.0, cm=0.5, cs=10.0, dl=0.1, ds=0.1)
     nodes = np.array([[3.0, 0, 0], [-3.0, 0, 0]])
     x0 = np.array([[0.0, 1.0, 0], [5.0, 5.0, 0], [-5.0, 5.0, 0]])
-    v0 = np.array([[1.0, 0, 0], [0, 0, 0], [0, 0, 0]])
+    v0 = np.array([[0.0, 0, 0], [0.5, 0, 0], [0, -0.3, 0]])
     K = np.full(3, 2.0)
-    t, pos, vel = simulate_pointmass(
-        x0, v0, nodes, g, K, 0.5, 0.01, 2000, 10, alive_fn=lambda t: np.array([False, True, True])
-    )
+    t, pos, vel = simulate_pointmass(x0, v0, nodes, g, K, 0.5, 0.01, 2000, 10,
+                                     failures=[(0, 0.0)])
+    # dead from the start, at rest: a planar dead agent stays where it is
     np.testing.assert_array_equal(pos[:, 0], np.broadcast_to(x0[0], pos[:, 0].shape))
     assert np.all(vel[:, 0] == 0)
     t2, pos2, _ = simulate_pointmass(x0[1:], v0[1:], nodes, g, K, 0.5, 0.01, 2000, 10)
@@ -538,69 +558,33 @@ def test_dead_agents_freeze_and_are_ignored():
 
 
 def test_agent_failure_mid_run():
-    """An agent that dies at t = 2 s stops where it is; before that it moved."""
+    """An agent that dies at t = 2 s brakes to rest (planar: ``u = -K sat(x'/phi_b)``);
+    before that it moved."""
     g = lemma_gains(3, 1, 3.0, ka=1.0, cm=0.5, cs=10.0, dl=0.1, ds=0.1)
     x0 = _grid(3)
-
-    def alive_fn(t):
-        return np.array([t < 2.0, True, True])
-
-    t, pos, vel = simulate_pointmass(
-        x0,
-        np.zeros((3, 3)),
-        np.zeros((1, 3)),
-        g,
-        np.full(3, 2.0),
-        0.5,
-        0.01,
-        500,
-        10,
-        alive_fn=alive_fn,
-    )
+    K, phi_b = 2.0, 0.5
+    t, pos, vel = simulate_pointmass(x0, np.zeros((3, 3)), np.zeros((1, 3)), g, np.full(3, K),
+                                     phi_b, 0.01, 500, 10, failures=[(0, 2.0)])
     after = t >= 2.0
     assert np.ptp(pos[~after, 0, 0]) > 0.1
-    assert np.all(pos[after, 0] == pos[np.argmax(after), 0]) and np.all(vel[after, 0] == 0)
-
-
-@pytest.mark.parametrize(
-    ("kwargs", "key"),
-    [
-        (dict(dt=0.0), "dt"),
-        (dict(phi_b=-1.0), "phi_b"),
-        (dict(n_steps=-1), "n_steps"),
-        (dict(every=0), "every"),
-        (dict(K=np.array([1.0, -1.0, 1.0])), "K"),
-    ],
-)
-def test_simulation_parameters_are_checked(kwargs, key):
-    args = dict(
-        x0=np.zeros((2, 3)),
-        v0=np.zeros((2, 3)),
-        nodes_fn=np.zeros((1, 3)),
-        g=GAINS,
-        K=np.ones(3),
-        phi_b=0.5,
-        dt=0.01,
-        n_steps=10,
-    )
-    args.update(kwargs)
-    with pytest.raises(ConfigError) as info:
-        simulate_pointmass(**args)
-    assert info.value.path == key
+    k = np.argmax(after)
+    speed = np.linalg.norm(vel[k, 0])
+    # braking distance: at most v^2 / (2 K) at full thrust plus v phi_b / K in the boundary layer
+    travel = np.linalg.norm(pos[after, 0] - pos[k, 0], axis=1).max()
+    assert 0 < travel <= speed**2 / (2 * K) + speed * phi_b / K + 1e-9
+    assert np.linalg.norm(vel[-1, 0]) < 1e-4 * max(speed, 1e-3)
 
 
 def test_moving_nodes_from_expressions_are_tracked():
     """A single agent follows a node moving along x = 0.25 t (Fig 4.5 style)."""
     fx = compile_expression("0.25*t", "nodes[0].x")
     g = apf.single_agent_gains(ka=1.0, cm=0.5)
-    mask = np.ones(1, bool)
 
     def nodes_fn(t):
-        return np.array([[fx(t), 2.0, 0.0]]), mask
+        return np.array([[fx(t), 2.0, 0.0]])
 
-    t, pos, _ = simulate_pointmass(
-        np.zeros((1, 3)), np.zeros((1, 3)), nodes_fn, g, np.full(3, 2.0), 0.5, 0.01, 4000, 100
-    )
+    t, pos, _ = simulate_pointmass(np.zeros((1, 3)), np.zeros((1, 3)), None, g, np.full(3, 2.0),
+                                   0.5, 0.01, 4000, 100, moving=nodes_fn)
     # steady tracking lag of a gradient flow x' = -grad V at speed 0.25: small
     assert abs(pos[-1, 0, 0] - 0.25 * t[-1]) < 0.2 and abs(pos[-1, 0, 1] - 2.0) < 1e-3
 

@@ -8,7 +8,8 @@ Pure numerics (no I/O). Per step ``k`` (time ``t = k dt``):
    ``v_out = (0, 0, -fail_speed)`` (planar point masses: ``v_out = 0``, they stop);
 2. the waypoint node advances when a live agent is within the switching radius;
 3. ``grad V`` (4.6)-(4.8) at every live agent, the control (4.83), held over the step;
-4. point masses: exact double-integrator step; quadcopters:
+4. point masses: exact double-integrator step
+   (:func:`~quadswarm_cli.swarm.pointmass.pointmass_step`); quadcopters:
    :func:`~quadswarm_cli.flight.simulate.position_controlled_step` (outer loop
    (2.7)/(2.8) plus attitude SMC (2.6), RK4 or Euler).
 
@@ -27,7 +28,7 @@ import numpy as np
 from quadswarm_cli.flight.params import Vehicle
 from quadswarm_cli.flight.simulate import position_controlled_step
 from quadswarm_cli.swarm.apf import APFGains, gradient
-from quadswarm_cli.swarm.pointmass import pointmass_control, record_steps
+from quadswarm_cli.swarm.pointmass import pointmass_control, pointmass_step, record_steps
 
 
 @dataclass(frozen=True)
@@ -71,6 +72,7 @@ class SwarmSetup:
     gains: np.ndarray | None = None  # (N, 8) for quadcopters
     attitude_boundary_layer: float = 0.0
     use_rk4: bool = True
+    v0: np.ndarray | None = None  # (N, 3) initial velocities of point masses; None: at rest
 
 
 @dataclass(frozen=True)
@@ -102,7 +104,9 @@ def simulate_swarm(
         gains = np.ascontiguousarray(setup.gains, dtype=np.float64)
     else:
         x = setup.x0.astype(np.float64).copy()
-        v = np.zeros_like(x)
+        v = np.zeros_like(x) if setup.v0 is None else np.array(setup.v0, dtype=np.float64)
+        if setup.planar:
+            v[:, 2] = 0.0
     alive = np.ones(n, dtype=bool)
     fail_at = np.full(n, np.inf)
     for agent, t_fail in setup.failures:
@@ -175,8 +179,7 @@ def simulate_swarm(
         else:
             if setup.planar:
                 u[:, 2] = 0.0
-            x += v * dt + u * (0.5 * dt * dt)  # exact for u held over the step
-            v += u * dt
+            pointmass_step(x, v, u, dt)
         if on_progress is not None and k % report_every == 0:
             on_progress(k, setup.n_steps)
     if on_progress is not None:
