@@ -15,21 +15,16 @@ import numpy as np
 
 from quadswarm_cli.config.swarm import SwarmConfig, apf_gains
 from quadswarm_cli.runners.plot import DPI, check_format
+from quadswarm_cli.swarm.apf import lemma_aggregate, neighbour_potential, node_potential
 
 
 def apf_profile(cfg: SwarmConfig, d: np.ndarray) -> dict[str, np.ndarray]:
     """Potentials (PU) along distances ``d (K,)`` m, for the config's gains."""
     g = apf_gains(cfg)
     n, m = cfg.agents.n, cfg.nodes.count
-    cone = np.sqrt(d * d + g.cm * g.cm)
-    out = {
-        "agent-node": g.ka * cone - g.ks * np.exp(-d * d / g.a),  # (4.6), one node
-        "agent-agent": g.kr * np.exp(-d * d / g.r) - g.kl * cone,  # (4.6), one neighbour
-    }
+    out = {"agent-node": node_potential(d, g), "agent-agent": neighbour_potential(d, g)}
     if n > 1 and g.ka != 0:
-        dl, ds = g.kl / g.ka, (g.ks / g.kr if g.kr else 0.0)
-        out["lemma aggregate"] = (m - (n - 1) * dl) * g.ka * cone \
-            + ((n - 1) - m * ds) * g.kr * np.exp(-d * d / g.r)
+        out["lemma aggregate"] = lemma_aggregate(d, g, n, m)
     return out
 
 

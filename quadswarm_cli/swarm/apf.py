@@ -61,7 +61,10 @@ __all__ = [
     "fr",
     "gradient",
     "gradient_reference",
+    "lemma_aggregate",
     "lemma_gains",
+    "neighbour_potential",
+    "node_potential",
     "potential",
     "single_agent_gains",
 ]
@@ -304,15 +307,25 @@ def single_agent_gains(
 
 # ----------------------------------------------------------------------------- the maths
 # Written once on squared distances d2 = d^2 (m^2); works on numpy arrays and,
-# compiled below, on scalars inside the numba kernels.
+# compiled below, on scalars inside the numba kernels. The forces (4.7)/(4.8)
+# per metre of offset are sums of two kinds of term: a cone ``k / sqrt(d2 + cm^2)``
+# and a Gaussian well ``(2 k / w) exp(-d2 / w)``.
+
+
+def _cone(d2, k, cm):
+    return k / np.sqrt(d2 + cm * cm)
+
+
+def _well(d2, k, w):
+    return (2.0 * k / w) * np.exp(-d2 / w)
 
 
 def _fa_d2(d2, ka, ks, a, cm):
-    return ka / np.sqrt(d2 + cm * cm) + (2.0 * ks / a) * np.exp(-d2 / a)  # (4.7)
+    return _cone(d2, ka, cm) + _well(d2, ks, a)  # (4.7)
 
 
 def _fr_d2(d2, kr, r, kl, cm):
-    return (2.0 * kr / r) * np.exp(-d2 / r) + kl / np.sqrt(d2 + cm * cm)  # (4.8)
+    return _well(d2, kr, r) + _cone(d2, kl, cm)  # (4.8)
 
 
 def _va_d2(d2, ka, ks, a, cm):
@@ -321,6 +334,31 @@ def _va_d2(d2, ka, ks, a, cm):
 
 def _vr_d2(d2, kr, r, kl, cm):
     return kr * np.exp(-d2 / r) - kl * np.sqrt(d2 + cm * cm)  # (4.6), neighbour term
+
+
+def node_potential(d: float | np.ndarray, g: APFGains) -> float | np.ndarray:
+    """One node's term of (4.6) at distance ``d`` (m), PU:
+    ``ka sqrt(d^2 + cm^2) - ks exp(-d^2/a)``."""
+    d = np.asarray(d, dtype=float)
+    return _va_d2(d * d, g.ka, g.ks, g.a, g.cm)
+
+
+def neighbour_potential(d: float | np.ndarray, g: APFGains) -> float | np.ndarray:
+    """One neighbour's term of (4.6) at distance ``d`` (m), PU:
+    ``kr exp(-d^2/r) - kl sqrt(d^2 + cm^2)``."""
+    d = np.asarray(d, dtype=float)
+    return _vr_d2(d * d, g.kr, g.r, g.kl, g.cm)
+
+
+def lemma_aggregate(d: float | np.ndarray, g: APFGains, n_agents: int, n_nodes: int):
+    """Lemma 4.3.2's ``[M-(N-1)dl] ka sqrt(d^2+cm^2) + [(N-1)-M ds] kr exp(-d^2/r)``, PU,
+    with ``dl = kl/ka`` and ``ds = ks/kr`` (0 when ``kr = 0``): minimal at ``d = de``
+    for the gains of :func:`lemma_gains`."""
+    d = np.asarray(d, dtype=float)
+    n, m = n_agents, n_nodes
+    dl, ds = g.kl / g.ka, (g.ks / g.kr if g.kr else 0.0)
+    return (m - (n - 1) * dl) * g.ka * np.sqrt(d * d + g.cm * g.cm) \
+        + ((n - 1) - m * ds) * g.kr * np.exp(-d * d / g.r)
 
 
 def fa(d: float | np.ndarray, g: APFGains) -> float | np.ndarray:
@@ -517,7 +555,7 @@ def gradient_reference(
 
 # ----------------------------------------------------------------------------- numba kernels
 
-# Scalar copies of (4.7) and (4.8) for the kernels. The Gaussian terms
+# (4.7) and (4.8) in the kernels, from the same terms. The Gaussian terms
 # (2 ks / a) exp(-d2 / a) and (2 kr / r) exp(-d2 / r) are skipped beyond the
 # squared distance ``cut`` where they fall below _GAUSS_FLOOR (PU/m^2): at most
 # 1e-18 times the offset, far below the rounding error of the sums, and it
@@ -532,16 +570,18 @@ def _gauss_cut(c: float, w: float) -> float:
     return w * max(math.log(abs(c) / _GAUSS_FLOOR), 0.0)
 
 
+_cone_nb = njit(inline="always", cache=True)(_cone)
+_well_nb = njit(inline="always", cache=True)(_well)
+
+
 @njit(inline="always", cache=True)
 def _fa_nb(d2, ka, ks, a, cm, cut):
-    e = (2.0 * ks / a) * np.exp(-d2 / a) if d2 < cut else 0.0
-    return ka / np.sqrt(d2 + cm * cm) + e  # (4.7)
+    return _cone_nb(d2, ka, cm) + (_well_nb(d2, ks, a) if d2 < cut else 0.0)  # (4.7)
 
 
 @njit(inline="always", cache=True)
 def _fr_nb(d2, kr, r, kl, cm, cut):
-    e = (2.0 * kr / r) * np.exp(-d2 / r) if d2 < cut else 0.0
-    return e + kl / np.sqrt(d2 + cm * cm)  # (4.8)
+    return (_well_nb(d2, kr, r) if d2 < cut else 0.0) + _cone_nb(d2, kl, cm)  # (4.8)
 
 
 def _grad_dense_py(
