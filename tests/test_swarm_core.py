@@ -290,6 +290,30 @@ def test_kdtree_path_equals_all_pairs_path():
     assert np.max(np.abs(full - dense)) > 1e-3
 
 
+def test_neighbour_list_gives_the_fresh_tree_gradient_while_agents_move():
+    rng = np.random.default_rng(8)
+    n = apf.PAIRS_MIN_AGENTS + 100
+    g = lemma_gains(n, 2, 2.0, ka=1.0, cm=0.5, cs=10.0, dl=0.2 * 2 / n, ds=0.2 * 2 / n)
+    side = math.sqrt(n) * 1.2
+    x = np.c_[rng.uniform(-side, side, (n, 2)), np.zeros(n)]
+    nodes = np.array([[3.0, 0, 0], [-3.0, 0, 0]])
+    alive = np.ones(n, dtype=bool)
+    verlet = apf.NeighbourList(3.0, skin=0.6)
+    drift = rng.normal(size=(n, 3)) * [1, 1, 0]
+    steps = 40
+    for k in range(steps):
+        if k == 25:
+            alive[::7] = False  # a change of the live set forces a rebuild
+        fresh = gradient(x, nodes, g, neighbour_radius=3.0, alive=alive, method="pairs")
+        kept = gradient(x, nodes, g, neighbour_radius=3.0, alive=alive, method="pairs",
+                        neighbours=verlet)
+        np.testing.assert_allclose(kept, fresh, rtol=0, atol=1e-12)
+        x = x + 0.02 * drift  # some agents cross the radius during the run
+    assert 2 <= verlet.builds < steps / 4
+    with pytest.raises(ValueError, match="radius"):
+        gradient(x, nodes, g, neighbour_radius=2.0, neighbours=verlet)
+
+
 def test_gradient_edge_sizes():
     g = GAINS
     assert gradient(np.zeros((0, 3)), np.zeros((2, 3)), g).shape == (0, 3)

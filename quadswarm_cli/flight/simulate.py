@@ -8,6 +8,7 @@ instant and held over the step (zero-order hold, as a flight computer does).
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from typing import Literal
 
@@ -16,6 +17,11 @@ import numpy as np
 
 from quadswarm_cli.flight import model
 from quadswarm_cli.flight.params import Vehicle
+
+# OpenMP threads that spin while they wait burn the cores other processes need:
+# on a shared machine short parallel regions (a swarm step) then run several
+# times slower than serial code. Waiting threads sleep unless the user says otherwise.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 Engine = Literal["numba", "numpy"]
 Integrator = Literal["rk4", "euler"]

@@ -42,6 +42,7 @@ pair forces (O(N) for a sparse swarm). Tests hold all paths equal.
 from __future__ import annotations
 
 import math
+import os
 import types
 from dataclasses import dataclass, fields
 from typing import Literal
@@ -56,6 +57,7 @@ from quadswarm_cli.errors import ConfigError
 
 __all__ = [
     "APFGains",
+    "NeighbourList",
     "PAIRS_MIN_AGENTS",
     "fa",
     "fr",
@@ -68,6 +70,11 @@ __all__ = [
     "potential",
     "single_agent_gains",
 ]
+
+# OpenMP threads that spin while they wait burn the cores other processes need:
+# on a shared machine short parallel regions (a swarm step) then run several
+# times slower than serial code. Waiting threads sleep unless the user says otherwise.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 #: With a communication radius, :func:`gradient` switches from the all-pairs
 #: kernel to the cKDTree neighbour-pair kernel from this many agents on.
@@ -584,47 +591,62 @@ def _fr_nb(d2, kr, r, kl, cm, cut):
     return (_well_nb(d2, kr, r) if d2 < cut else 0.0) + _cone_nb(d2, kl, cm)  # (4.8)
 
 
-def _grad_dense_py(
-    x, nodes, node_mask, alive, assignment, radius2, ka, ks, a, kr, r, kl, cm, cut_a, cut_r
-):
+@njit(fastmath={"reassoc", "nsz"}, error_model="numpy", cache=True)
+def _cone_row(xi0, xi1, xi2, X0, X1, X2, w, radius2, kl, cm, dd):
+    """``sum_j w_j cone(|x_i - x_j|^2) (x_i - x_j)`` over the agents within the
+    radius (the cone term of (4.8)), and the squared distances into ``dd (N,)``.
+
+    Branch-free, so it vectorises; the sum is reassociated (the one fastmath
+    licence: partial sums per SIMD lane). The self-pair adds ``cone * 0 = 0``.
+    """
+    g0 = 0.0
+    g1 = 0.0
+    g2 = 0.0
+    for j in range(X0.shape[0]):
+        d0 = xi0 - X0[j]
+        d1 = xi1 - X1[j]
+        d2 = xi2 - X2[j]
+        q = d0 * d0 + d1 * d1 + d2 * d2
+        dd[j] = q
+        f = _cone_nb(q, kl, cm) * (w[j] if q <= radius2 else 0.0)
+        g0 += f * d0
+        g1 += f * d1
+        g2 += f * d2
+    return g0, g1, g2
+
+
+def _grad_neighbours_py(x, alive, radius2, n_chunks, kr, r, kl, cm, cut_r, out):
+    """Subtract every live neighbour's (4.8) force from ``out (N, 3)``: all pairs.
+
+    Per agent, the cone term of every pair in one vectorised pass
+    (:func:`_cone_row`), then the Gaussian term of the pairs inside its cut.
+    """
     n = x.shape[0]
-    m = nodes.shape[0]
-    out = np.zeros((n, 3))
-    for i in prange(n):
-        if not alive[i]:
-            continue
-        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
-        g0 = 0.0
-        g1 = 0.0
-        g2 = 0.0
-        ai = assignment[i]
-        for k in range(m):
-            if not node_mask[k] or (ai >= 0 and ai != k):
+    X0 = np.ascontiguousarray(x[:, 0])
+    X1 = np.ascontiguousarray(x[:, 1])
+    X2 = np.ascontiguousarray(x[:, 2])
+    w = np.zeros(n)
+    for j in range(n):
+        if alive[j]:
+            w[j] = 1.0
+    step = (n + n_chunks - 1) // n_chunks
+    for c in prange(n_chunks):
+        dd = np.empty(n)
+        for i in range(c * step, min(n, (c + 1) * step)):
+            if not alive[i]:
                 continue
-            d0 = xi0 - nodes[k, 0]
-            d1 = xi1 - nodes[k, 1]
-            d2 = xi2 - nodes[k, 2]
-            f = _fa_nb(d0 * d0 + d1 * d1 + d2 * d2, ka, ks, a, cm, cut_a)
-            g0 += f * d0
-            g1 += f * d1
-            g2 += f * d2
-        for j in range(n):
-            if j == i or not alive[j]:
-                continue
-            d0 = xi0 - x[j, 0]
-            d1 = xi1 - x[j, 1]
-            d2 = xi2 - x[j, 2]
-            dd = d0 * d0 + d1 * d1 + d2 * d2
-            if dd > radius2:
-                continue
-            f = _fr_nb(dd, kr, r, kl, cm, cut_r)
-            g0 -= f * d0
-            g1 -= f * d1
-            g2 -= f * d2
-        out[i, 0] = g0
-        out[i, 1] = g1
-        out[i, 2] = g2
-    return out
+            xi0, xi1, xi2 = X0[i], X1[i], X2[i]
+            g0, g1, g2 = _cone_row(xi0, xi1, xi2, X0, X1, X2, w, radius2, kl, cm, dd)
+            for j in range(n):
+                q = dd[j]
+                if q < cut_r and q <= radius2 and j != i and alive[j]:
+                    e = _well_nb(q, kr, r)
+                    g0 += e * (xi0 - X0[j])
+                    g1 += e * (xi1 - X1[j])
+                    g2 += e * (xi2 - X2[j])
+            out[i, 0] -= g0
+            out[i, 1] -= g1
+            out[i, 2] -= g2
 
 
 def _grad_nodes_py(x, nodes, node_mask, alive, assignment, ka, ks, a, cm, cut_a):
@@ -694,11 +716,12 @@ def _compile_twice(fn):
     return njit(parallel=True, cache=True)(fn), njit(cache=True)(serial)
 
 
-_grad_dense, _grad_dense_serial = _compile_twice(_grad_dense_py)
+_grad_neighbours, _grad_neighbours_serial = _compile_twice(_grad_neighbours_py)
 _grad_nodes, _grad_nodes_serial = _compile_twice(_grad_nodes_py)
 _grad_pairs, _grad_pairs_serial = _compile_twice(_grad_pairs_py)
 
-#: Below this many pair evaluations (N (N + M)) the serial kernels are used.
+#: Below this many pair evaluations (N^2 agent pairs, N M agent-node pairs) the
+#: serial kernels are used.
 SERIAL_MAX_WORK = 1 << 15
 
 
@@ -711,6 +734,41 @@ def _neighbour_pairs(x: np.ndarray, alive: np.ndarray, radius: float) -> np.ndar
     return np.ascontiguousarray(idx[pairs], dtype=np.int64)
 
 
+class NeighbourList:
+    """A Verlet list for :func:`gradient`'s ``"pairs"`` method over a run.
+
+    Holds the live pairs within ``radius + skin`` (m) of the positions at its
+    last build, and rebuilds (cKDTree) only when an agent has moved more than
+    ``skin / 2`` since, or the set of live agents changed. Every pair within
+    ``radius`` now is then in the list (each of the two moved less than
+    ``skin / 2``), and the kernel keeps exactly those within ``radius``: the
+    gradient is the one of a fresh tree, in another summation order.
+    """
+
+    def __init__(self, radius: float, skin: float | None = None):
+        self.radius = float(radius)
+        self.skin = 0.2 * self.radius if skin is None else float(skin)
+        self.builds = 0
+        self._x: np.ndarray | None = None
+        self._alive: np.ndarray | None = None
+        self._pairs = np.zeros((0, 2), dtype=np.int64)
+
+    def pairs(self, x: np.ndarray, alive: np.ndarray) -> np.ndarray:
+        """(P, 2) int64 candidate pairs for positions ``x (N, 3)`` and ``alive (N,)``."""
+        stale = (
+            self._x is None
+            or self._x.shape != x.shape
+            or not np.array_equal(alive, self._alive)
+            or np.max(np.sum((x - self._x) ** 2, axis=1), initial=0.0) > (0.5 * self.skin) ** 2
+        )
+        if stale:
+            self._pairs = _neighbour_pairs(x, alive, self.radius + self.skin)
+            self._x = x.copy()
+            self._alive = alive.copy()
+            self.builds += 1
+        return self._pairs
+
+
 def gradient(
     x: np.ndarray,
     nodes: np.ndarray,
@@ -721,6 +779,7 @@ def gradient(
     assignment: np.ndarray | None = None,
     *,
     method: GradientMethod = "auto",
+    neighbours: NeighbourList | None = None,
 ) -> np.ndarray:
     """``grad_{x_i} V_i`` for every agent, compiled; equal to :func:`gradient_reference`.
 
@@ -742,6 +801,9 @@ def gradient(
         swarm. ``"reference"``: :func:`gradient_reference`. ``"auto"`` takes
         ``"pairs"`` when a radius is given and ``N >= PAIRS_MIN_AGENTS``,
         else ``"dense"``.
+    neighbours : NeighbourList, optional
+        With ``"pairs"``: candidate pairs kept from step to step (its radius must
+        be ``neighbour_radius``) instead of a new cKDTree every call.
 
     Returns
     -------
@@ -757,19 +819,27 @@ def gradient(
         method = "pairs" if neighbour_radius is not None and n >= PAIRS_MIN_AGENTS else "dense"
     cut_a = _gauss_cut(2.0 * g.ks / g.a, g.a)
     cut_r = _gauss_cut(2.0 * g.kr / g.r, g.r)
-    small = n * (n + nodes.shape[0]) <= SERIAL_MAX_WORK
+    small = n * n <= SERIAL_MAX_WORK
+    if method not in ("dense", "pairs"):
+        raise ValueError(f"unknown gradient method {method!r}")
+    if method == "pairs" and neighbour_radius is None:
+        raise ValueError('method="pairs" needs a neighbour_radius')
+    # the node terms are N M evaluations: rarely worth a parallel launch
+    nodes_kernel = _grad_nodes_serial if n * nodes.shape[0] <= SERIAL_MAX_WORK else _grad_nodes
+    out = nodes_kernel(x, nodes, node_mask, alive, assignment, g.ka, g.ks, g.a, g.cm, cut_a)
     if method == "dense":
-        kernel = _grad_dense_serial if small else _grad_dense
-        return kernel(x, nodes, node_mask, alive, assignment, radius2, *g.as_tuple(), cut_a, cut_r)
-    if method == "pairs":
-        if neighbour_radius is None:
-            raise ValueError('method="pairs" needs a neighbour_radius')
-        nodes_kernel = _grad_nodes_serial if small else _grad_nodes
-        out = nodes_kernel(x, nodes, node_mask, alive, assignment, g.ka, g.ks, g.a, g.cm, cut_a)
-        pairs = _neighbour_pairs(x, alive, float(neighbour_radius))
-        if pairs.shape[0]:
-            n_chunks = max(1, min(numba.get_num_threads(), pairs.shape[0] // 4096))
-            pairs_kernel = _grad_pairs_serial if n_chunks == 1 else _grad_pairs
-            pairs_kernel(x, pairs, radius2, n_chunks, g.kr, g.r, g.kl, g.cm, cut_r, out)
+        n_chunks = 1 if small else max(1, min(2 * numba.get_num_threads(), n))
+        kernel = _grad_neighbours_serial if small else _grad_neighbours
+        kernel(x, alive, radius2, n_chunks, g.kr, g.r, g.kl, g.cm, cut_r, out)
         return out
-    raise ValueError(f"unknown gradient method {method!r}")
+    if neighbours is None:
+        pairs = _neighbour_pairs(x, alive, float(neighbour_radius))
+    else:
+        if neighbours.radius != float(neighbour_radius):
+            raise ValueError("neighbours.radius differs from neighbour_radius")
+        pairs = neighbours.pairs(x, alive)
+    if pairs.shape[0]:
+        n_chunks = max(1, min(numba.get_num_threads(), pairs.shape[0] // 4096))
+        pairs_kernel = _grad_pairs_serial if n_chunks == 1 else _grad_pairs
+        pairs_kernel(x, pairs, radius2, n_chunks, g.kr, g.r, g.kl, g.cm, cut_r, out)
+    return out

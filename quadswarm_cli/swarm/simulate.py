@@ -27,7 +27,7 @@ import numpy as np
 
 from quadswarm_cli.flight.params import Vehicle
 from quadswarm_cli.flight.simulate import position_controlled_step
-from quadswarm_cli.swarm.apf import APFGains, gradient
+from quadswarm_cli.swarm.apf import PAIRS_MIN_AGENTS, APFGains, NeighbourList, gradient
 from quadswarm_cli.swarm.pointmass import pointmass_control, pointmass_step, record_steps
 
 
@@ -128,6 +128,9 @@ def simulate_swarm(
     rec_active = np.empty((T, m), dtype=bool)
     rec_att = np.empty((T, n, 3)) if quad else None
     report_every = max(1, setup.n_steps // 100)
+    neighbours = None  # a Verlet list where gradient() takes the cKDTree pairs path
+    if setup.neighbour_radius is not None and n >= PAIRS_MIN_AGENTS:
+        neighbours = NeighbourList(setup.neighbour_radius)
     rec = 0
     for k in range(setup.n_steps + 1):
         t = k * dt
@@ -157,7 +160,8 @@ def simulate_swarm(
         if k == setup.n_steps:
             break
         grad = gradient(
-            pos, nodes, setup.apf, active, setup.neighbour_radius, alive, setup.assignment
+            pos, nodes, setup.apf, active, setup.neighbour_radius, alive, setup.assignment,
+            neighbours=neighbours,
         )
         u = pointmass_control(vel, grad, setup.K, setup.phi_b)
         dead = ~alive
