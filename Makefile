@@ -32,6 +32,7 @@ nbclean:
 
 bench: install nbclean
 	$(BIN)/quadswarm bench flight
+	$(BIN)/quadswarm bench tune
 	$(BIN)/quadswarm bench swarm
 	$(BIN)/quadswarm bench sweep
 

@@ -354,6 +354,27 @@ def bench_flight(
     console().print(f"wrote {path}")
 
 
+@bench_app.command("tune")
+@reports_errors
+def bench_tune(
+    config: Annotated[Path | None, typer.Argument(
+        help="A tune config (default configs/pso_30x100.yaml).")] = None,
+    repeats: Annotated[int, typer.Option(min=1, help="Timed runs (median).")] = 3,
+    out_dir: Annotated[Path, typer.Option(help="Where the JSON goes.")] = Path("results/bench"),
+) -> None:
+    """Tuning end to end vs the time in the flight kernel: pipeline efficiency."""
+    from quadswarm_cli.report.console import console, kv_table
+    from quadswarm_cli.runners.bench import bench_tune as run
+    from quadswarm_cli.runners.bench import write_bench
+
+    result = run(config=config, repeats=repeats)
+    path = write_bench(result, out_dir)
+    shown = {k: (f"{v:,.3f}" if isinstance(v, float) else v) for k, v in result.items()
+             if not isinstance(v, (list, dict))}
+    console().print(kv_table(shown, title="bench tune"))
+    console().print(f"wrote {path}")
+
+
 @bench_app.command("swarm")
 @reports_errors
 def bench_swarm(

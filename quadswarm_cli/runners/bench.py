@@ -149,3 +149,78 @@ def bench_swarm(n_dense: int = 1000, n_sparse: int = 10_000, sparse_t_f: float =
                          "target_wall_s": 5.0},
         "machine": machine(),
     }
+
+
+def bench_tune(config: Path | None = None, repeats: int = 3) -> dict:
+    """``quadswarm tune`` of ``config`` (default ``configs/pso_30x100.yaml``) end to end,
+    and the time its flights spend in the flight kernel.
+
+    Each of ``repeats`` runs (after a JIT warm-up, into a temporary directory) is
+    timed whole (PSO, costs, checkpoints, the winner's responses, the thesis's gain
+    sets); every call of the fused flight kernel inside it is timed too, so
+    ``pipeline_efficiency = kernel_s / tune_wall_s`` is measured in the same run.
+    One more run goes through the ``quadswarm`` command in a fresh process
+    (interpreter start, imports and cached kernels included): ``cli_wall_s``.
+    """
+    import subprocess
+    import sys
+    import tempfile
+
+    from quadswarm_cli.config.loader import load, normalized_yaml
+    from quadswarm_cli.runners.tune import run_tune
+    from quadswarm_cli.tuning import cost as cost_module
+
+    root = Path(__file__).resolve().parents[2]
+    config = config or root / "configs" / "pso_30x100.yaml"
+    cfg = load(config)
+    kernel_calls: list[float] = []
+    fused = cost_module.fly_stats
+
+    def timed_fly_stats(*args, **kwargs):
+        t0 = time.perf_counter()
+        try:
+            return fused(*args, **kwargs)
+        finally:
+            kernel_calls.append(time.perf_counter() - t0)
+
+    runs = []
+    with tempfile.TemporaryDirectory() as tmp:
+        warm = load(config, ["pso.particles=2", "pso.steps=1", "simulation.t_f=0.05"])
+        run_tune(warm, normalized_yaml(warm), Path(tmp) / "warm.h5")  # JIT, caches
+        cost_module.fly_stats = timed_fly_stats
+        try:
+            for r in range(repeats):
+                kernel_calls.clear()
+                t0 = time.perf_counter()
+                outcome = run_tune(cfg, normalized_yaml(cfg), Path(tmp) / f"run{r}.h5")
+                wall = time.perf_counter() - t0
+                runs.append({"tune_wall_s": wall, "kernel_s": sum(kernel_calls),
+                             "kernel_calls": len(kernel_calls),
+                             "pipeline_efficiency": sum(kernel_calls) / wall})
+        finally:
+            cost_module.fly_stats = fused
+        cli = [sys.executable, "-m", "quadswarm_cli.cli", "tune", str(config), "--fresh", "-q",
+               "--out", str(Path(tmp) / "cli.h5")]
+        t0 = time.perf_counter()
+        subprocess.run(cli, check=True, capture_output=True)
+        cli_wall = time.perf_counter() - t0
+    best = min(range(repeats), key=lambda r: runs[r]["tune_wall_s"])
+    median_wall = statistics.median(r["tune_wall_s"] for r in runs)
+    median_kernel = statistics.median(r["kernel_s"] for r in runs)
+    flight_seconds = outcome.simulations * cfg.simulation.t_f
+    return {
+        "benchmark": "tune",
+        "config": str(config.relative_to(root) if config.is_relative_to(root) else config),
+        "tune_wall_s": median_wall,
+        "kernel_s": median_kernel,
+        "pipeline_efficiency": statistics.median(r["pipeline_efficiency"] for r in runs),
+        "cli_wall_s": cli_wall,
+        "evaluations": outcome.evaluations,
+        "flights": outcome.simulations,
+        "kernel_quad_seconds_per_second": flight_seconds / median_kernel,
+        "runs": runs,
+        "fastest_run": best,
+        "target_tune_wall_s": 5.0,
+        "target_pipeline_efficiency": 0.85,
+        "machine": machine(),
+    }
