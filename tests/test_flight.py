@@ -150,6 +150,18 @@ def test_numba_kernel_equals_numpy_reference(law):
         np.testing.assert_allclose(a.y, b.y, rtol=0, atol=1e-9)
 
 
+def test_stage_angles_by_angle_addition_are_as_good_as_libm():
+    from quadswarm_cli.flight.simulate import SHIFT_MAX, _shifted
+
+    rng = np.random.default_rng(2)
+    a = rng.uniform(-np.pi, np.pi, 2000)
+    h = rng.uniform(-SHIFT_MAX, SHIFT_MAX, 2000)
+    h[:5] = [0.0, SHIFT_MAX, -SHIFT_MAX, 3.0, -40.0]  # the last two: libm
+    for ai, hi in zip(a, h, strict=True):
+        s, c = _shifted(np.sin(ai), np.cos(ai), hi, ai + hi)
+        assert abs(s - np.sin(ai + hi)) <= 4e-16 and abs(c - np.cos(ai + hi)) <= 4e-16
+
+
 def test_batched_equals_one_at_a_time(thesis_gains):
     table = _table("coupled", 1.0)
     gains = thesis_gains[None] * np.array([[1.0], [0.5], [1.5]])

@@ -115,19 +115,34 @@ def rotor_map(U, p, Ua):
     return -np.sqrt(w1) + np.sqrt(w2) - np.sqrt(w3) + np.sqrt(w4)
 
 
-def derivative(state, Ua, Wr, p, out):
-    """State derivative of the vehicle (2.1) under applied inputs ``Ua`` (..., 4)."""
+def angle_trig(state):
+    """``(sin phi, cos phi, sin theta, cos theta, sin psi, cos psi)`` of ``state``."""
     phi = state[..., 0]
     theta = state[..., 1]
     psi = state[..., 2]
+    return np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta), np.sin(psi), np.cos(psi)
+
+
+def stage_trig(trig, state, h, k):
+    """:func:`angle_trig` of an RK stage ``state = base + h k``, given ``trig`` of the base.
+
+    Here (the reference) the plain formula, evaluated afresh; the compiled kernel
+    swaps in angle addition from ``trig`` (:mod:`quadswarm_cli.flight.simulate`).
+    """
+    return angle_trig(state)
+
+
+def derivative(state, Ua, Wr, p, out, trig=None):
+    """State derivative of the vehicle (2.1) under applied inputs ``Ua`` (..., 4);
+    ``trig`` is :func:`angle_trig` of ``state`` (computed if not given)."""
+    if trig is None:
+        trig = angle_trig(state)
     dphi = state[..., 6]
     dtheta = state[..., 7]
     dpsi = state[..., 8]
     for i in range(6):
         out[..., i] = state[..., i + 6]
-    sphi, cphi = np.sin(phi), np.cos(phi)
-    sth, cth = np.sin(theta), np.cos(theta)
-    spsi, cpsi = np.sin(psi), np.cos(psi)
+    sphi, cphi, sth, cth, spsi, cpsi = trig
     thrust = Ua[..., 0] / p.m
     out[..., 6] = p.b1 * Ua[..., 1] + p.a1 * dtheta * dpsi - p.a2 * dtheta * Wr  # (2.1)
     out[..., 7] = p.b2 * Ua[..., 2] + p.a3 * dphi * dpsi + p.a4 * dphi * Wr
@@ -139,16 +154,17 @@ def derivative(state, Ua, Wr, p, out):
 
 def rk4_step(state, Ua, Wr, p, dt, k1, k2, k3, k4, tmp):
     """One classical Runge-Kutta step in place, inputs held (zero-order hold)."""
-    derivative(state, Ua, Wr, p, k1)
+    trig = angle_trig(state)
+    derivative(state, Ua, Wr, p, k1, trig)
     for i in range(12):
         tmp[..., i] = state[..., i] + 0.5 * dt * k1[..., i]
-    derivative(tmp, Ua, Wr, p, k2)
+    derivative(tmp, Ua, Wr, p, k2, stage_trig(trig, tmp, 0.5 * dt, k1))
     for i in range(12):
         tmp[..., i] = state[..., i] + 0.5 * dt * k2[..., i]
-    derivative(tmp, Ua, Wr, p, k3)
+    derivative(tmp, Ua, Wr, p, k3, stage_trig(trig, tmp, 0.5 * dt, k2))
     for i in range(12):
         tmp[..., i] = state[..., i] + dt * k3[..., i]
-    derivative(tmp, Ua, Wr, p, k4)
+    derivative(tmp, Ua, Wr, p, k4, stage_trig(trig, tmp, dt, k3))
     for i in range(12):
         state[..., i] = state[..., i] + dt / 6.0 * (
             k1[..., i] + 2.0 * k2[..., i] + 2.0 * k3[..., i] + k4[..., i]
@@ -157,7 +173,7 @@ def rk4_step(state, Ua, Wr, p, dt, k1, k2, k3, k4, tmp):
 
 def euler_step(state, Ua, Wr, p, dt, k1):
     """One explicit Euler step in place, inputs held."""
-    derivative(state, Ua, Wr, p, k1)
+    derivative(state, Ua, Wr, p, k1, angle_trig(state))
     for i in range(12):
         state[..., i] = state[..., i] + dt * k1[..., i]
 

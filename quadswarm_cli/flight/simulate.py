@@ -8,6 +8,7 @@ instant and held over the step (zero-order hold, as a flight computer does).
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
 from typing import Literal
@@ -30,7 +31,6 @@ _jit = numba.njit(cache=True, error_model="numpy", inline="always")
 _switching = _jit(model.switching)
 _smc_inputs = _jit(model.smc_inputs)
 _rotor_map = _jit(model.rotor_map)
-_derivative = _jit(model.derivative)
 _diverged = _jit(model.diverged)
 
 
@@ -45,9 +45,48 @@ def _rebind(fn, **names):
     return types.FunctionType(fn.__code__, g, fn.__name__, fn.__defaults__, fn.__closure__)
 
 
+#: Beyond this RK stage increment (rad) the stage's sin/cos are evaluated afresh.
+SHIFT_MAX = 0.1
+# Taylor coefficients of sin h (h^3 .. h^11) and cos h (h^2 .. h^12).
+_SIN_H = tuple((-1.0) ** j / math.factorial(2 * j + 1) for j in range(1, 6))
+_COS_H = tuple((-1.0) ** j / math.factorial(2 * j) for j in range(1, 7))
+
+
+@_jit
+def _shifted(s, c, h, angle):
+    """``(sin, cos)`` of ``angle = a + h`` from ``s = sin a``, ``c = cos a`` by angle addition.
+
+    ``sin h``, ``cos h`` by their series to ``h^11``/``h^12``: for ``|h| <= SHIFT_MAX``
+    the first neglected term is below 2e-23, so the result is as good as libm's (a
+    rounding or two); beyond, libm.
+    """
+    if abs(h) > SHIFT_MAX:
+        return np.sin(angle), np.cos(angle)
+    h2 = h * h
+    sh = h + h * h2 * (_SIN_H[0] + h2 * (_SIN_H[1] + h2 * (_SIN_H[2] + h2 * (
+        _SIN_H[3] + h2 * _SIN_H[4]))))
+    ch = 1.0 + h2 * (_COS_H[0] + h2 * (_COS_H[1] + h2 * (_COS_H[2] + h2 * (
+        _COS_H[3] + h2 * (_COS_H[4] + h2 * _COS_H[5])))))
+    return s * ch + c * sh, c * ch - s * sh
+
+
+@_jit
+def _stage_trig(trig, state, h, k):
+    """The kernel's :func:`~quadswarm_cli.flight.model.stage_trig`: sin/cos of the
+    three angles of an RK stage by angle addition from the base step (no libm call
+    while the increments ``h k`` stay small)."""
+    sphi, cphi = _shifted(trig[0], trig[1], h * k[0], state[0])
+    sth, cth = _shifted(trig[2], trig[3], h * k[1], state[1])
+    spsi, cpsi = _shifted(trig[4], trig[5], h * k[2], state[2])
+    return sphi, cphi, sth, cth, spsi, cpsi
+
+
+_angle_trig = _jit(model.angle_trig)
+_derivative = _jit(_rebind(model.derivative, angle_trig=_angle_trig))
 _smc_inputs = _jit(_rebind(model.smc_inputs, switching=_switching))
-_rk4_step = _jit(_rebind(model.rk4_step, derivative=_derivative))
-_euler_step = _jit(_rebind(model.euler_step, derivative=_derivative))
+_rk4_step = _jit(_rebind(model.rk4_step, derivative=_derivative, angle_trig=_angle_trig,
+                         stage_trig=_stage_trig))
+_euler_step = _jit(_rebind(model.euler_step, derivative=_derivative, angle_trig=_angle_trig))
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
