@@ -42,6 +42,8 @@ def machine() -> dict:
         "numba": numba.__version__,
         "numba_threads": numba.get_num_threads(),
         "quadswarm_version": __version__,
+        # other processes' load when the benchmark ended (shared machines)
+        "load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
     }
 
 

@@ -618,8 +618,11 @@ def _cone_row(xi0, xi1, xi2, X0, X1, X2, w, radius2, kl, cm, dd):
 def _grad_neighbours_py(x, alive, radius2, n_chunks, kr, r, kl, cm, cut_r, out):
     """Subtract every live neighbour's (4.8) force from ``out (N, 3)``: all pairs.
 
-    Per agent, the cone term of every pair in one vectorised pass
-    (:func:`_cone_row`), then the Gaussian term of the pairs inside its cut.
+    Per agent ``i``, the cone term of every pair in one vectorised pass
+    (:func:`_cone_row`); then the Gaussian term of the pairs ``(i, j > i)``
+    inside its cut, each pair once, the partner's share into the chunk's own
+    accumulator. Chunk ``c`` takes the rows ``c, c + n_chunks, ...`` so that the
+    triangle is shared evenly.
     """
     n = x.shape[0]
     X0 = np.ascontiguousarray(x[:, 0])
@@ -629,24 +632,35 @@ def _grad_neighbours_py(x, alive, radius2, n_chunks, kr, r, kl, cm, cut_r, out):
     for j in range(n):
         if alive[j]:
             w[j] = 1.0
-    step = (n + n_chunks - 1) // n_chunks
+    acc = np.zeros((n_chunks, n, 3))
     for c in prange(n_chunks):
         dd = np.empty(n)
-        for i in range(c * step, min(n, (c + 1) * step)):
+        for i in range(c, n, n_chunks):
             if not alive[i]:
                 continue
             xi0, xi1, xi2 = X0[i], X1[i], X2[i]
             g0, g1, g2 = _cone_row(xi0, xi1, xi2, X0, X1, X2, w, radius2, kl, cm, dd)
-            for j in range(n):
+            for j in range(i + 1, n):
                 q = dd[j]
-                if q < cut_r and q <= radius2 and j != i and alive[j]:
+                if q < cut_r and q <= radius2 and alive[j]:
                     e = _well_nb(q, kr, r)
-                    g0 += e * (xi0 - X0[j])
-                    g1 += e * (xi1 - X1[j])
-                    g2 += e * (xi2 - X2[j])
+                    f0 = e * (xi0 - X0[j])
+                    f1 = e * (xi1 - X1[j])
+                    f2 = e * (xi2 - X2[j])
+                    g0 += f0
+                    g1 += f1
+                    g2 += f2
+                    acc[c, j, 0] += f0
+                    acc[c, j, 1] += f1
+                    acc[c, j, 2] += f2
             out[i, 0] -= g0
             out[i, 1] -= g1
             out[i, 2] -= g2
+    for j in prange(n):
+        for c in range(n_chunks):
+            out[j, 0] += acc[c, j, 0]
+            out[j, 1] += acc[c, j, 1]
+            out[j, 2] += acc[c, j, 2]
 
 
 def _grad_nodes_py(x, nodes, node_mask, alive, assignment, ka, ks, a, cm, cut_a):
