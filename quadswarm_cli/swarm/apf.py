@@ -475,6 +475,20 @@ def _pair_weights(x, alive, radius2):
     return w, d2, diff
 
 
+def _all_pairs(x, nodes, node_mask, neighbour_radius, alive, assignment):
+    """The references' geometry: ``(dn, d2n, wn)`` agent-node offsets ``x_i - nu_k``
+    (N, M, 3), squared distances and weights, and ``(dp, d2p, wp)`` the same for
+    agent pairs ``x_i - x_j`` (N, N, 3), after :func:`_prepare`."""
+    x, nodes, node_mask, radius2, alive, assignment = _prepare(
+        x, nodes, node_mask, neighbour_radius, alive, assignment
+    )
+    dn = x[:, None, :] - nodes[None, :, :]
+    d2n = np.sum(dn * dn, axis=-1)
+    wn = _node_weights(nodes, node_mask, alive, assignment, x.shape[0])
+    wp, d2p, dp = _pair_weights(x, alive, radius2)
+    return (dn, d2n, wn), (dp, d2p, wp)
+
+
 def potential(
     x: np.ndarray,
     nodes: np.ndarray,
@@ -500,15 +514,9 @@ def potential(
     -------
     (N,) potential, PU; 0 for dead agents.
     """
-    x, nodes, node_mask, radius2, alive, assignment = _prepare(
-        x, nodes, node_mask, neighbour_radius, alive, assignment
-    )
-    n = x.shape[0]
-    dn = x[:, None, :] - nodes[None, :, :]
-    d2n = np.sum(dn * dn, axis=-1)
-    wn = _node_weights(nodes, node_mask, alive, assignment, n)
+    (_, d2n, wn), (_, d2p, wp) = _all_pairs(x, nodes, node_mask, neighbour_radius, alive,
+                                            assignment)
     v = np.sum(np.where(wn, _va_d2(d2n, g.ka, g.ks, g.a, g.cm), 0.0), axis=1)
-    wp, d2p, _ = _pair_weights(x, alive, radius2)
     v += np.sum(np.where(wp, _vr_d2(d2p, g.kr, g.r, g.kl, g.cm), 0.0), axis=1)
     return v
 
@@ -545,16 +553,10 @@ def gradient_reference(
     -------
     (N, 3) gradient, PU/m; zero rows for dead agents.
     """
-    x, nodes, node_mask, radius2, alive, assignment = _prepare(
-        x, nodes, node_mask, neighbour_radius, alive, assignment
-    )
-    n = x.shape[0]
-    dn = x[:, None, :] - nodes[None, :, :]  # x_i - nu_k, (N, M, 3)
-    d2n = np.sum(dn * dn, axis=-1)
-    wn = _node_weights(nodes, node_mask, alive, assignment, n)
+    (dn, d2n, wn), (dp, d2p, wp) = _all_pairs(x, nodes, node_mask, neighbour_radius, alive,
+                                              assignment)
     fan = np.where(wn, _fa_d2(d2n, g.ka, g.ks, g.a, g.cm), 0.0)
     grad = np.sum(fan[:, :, None] * dn, axis=1)
-    wp, d2p, dp = _pair_weights(x, alive, radius2)  # dp = x_i - x_j
     frp = np.where(wp, _fr_d2(d2p, g.kr, g.r, g.kl, g.cm), 0.0)
     grad -= np.sum(frp[:, :, None] * dp, axis=1)
     return grad
