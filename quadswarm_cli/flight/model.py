@@ -28,7 +28,7 @@ def switching(s, phi_b):
     return np.sign(s)
 
 
-def smc_inputs(state, ref, gains, Wr, phi_b, p, U):
+def smc_inputs(state, ref, gains, Wr, phi_b, p, U, trig=None):
     """Sliding-mode control inputs (2.6) for the four channels.
 
     Parameters
@@ -46,9 +46,11 @@ def smc_inputs(state, ref, gains, Wr, phi_b, p, U):
     p : Vehicle
     U : (..., 4), written
         Commanded ``[U1, U2, U3, U4]`` (N, N m, N m, N m).
+    trig : tuple, optional
+        :func:`angle_trig` of ``state`` if already known (the kernel's step reuses it).
     """
-    phi = state[..., 0]
-    theta = state[..., 1]
+    if trig is None:
+        trig = angle_trig(state)
     dphi = state[..., 6]
     dtheta = state[..., 7]
     dpsi = state[..., 8]
@@ -62,7 +64,7 @@ def smc_inputs(state, ref, gains, Wr, phi_b, p, U):
         s = cc * e + de  # sliding surface s = c e + e'
         U[..., c] = k * switching(s, phi_b) + cc * de + ref[..., c, 2]
     # (2.6), with the fixes of MODEL.md
-    U[..., 0] = p.m / (np.cos(phi) * np.cos(theta)) * (U[..., 0] + p.g)
+    U[..., 0] = p.m / (trig[1] * trig[3]) * (U[..., 0] + p.g)  # cos phi cos theta
     U[..., 1] = (U[..., 1] + p.a2 * dtheta * Wr - p.a1 * dtheta * dpsi) / p.b1
     U[..., 2] = (U[..., 2] - p.a4 * dphi * Wr - p.a3 * dphi * dpsi) / p.b2
     U[..., 3] = (U[..., 3] - p.a5 * dphi * dtheta) / p.b3
@@ -152,9 +154,11 @@ def derivative(state, Ua, Wr, p, out, trig=None):
     out[..., 11] = thrust * cphi * cth - p.g
 
 
-def rk4_step(state, Ua, Wr, p, dt, k1, k2, k3, k4, tmp):
-    """One classical Runge-Kutta step in place, inputs held (zero-order hold)."""
-    trig = angle_trig(state)
+def rk4_step(state, Ua, Wr, p, dt, k1, k2, k3, k4, tmp, trig=None):
+    """One classical Runge-Kutta step in place, inputs held (zero-order hold);
+    ``trig``: :func:`angle_trig` of ``state`` if already known."""
+    if trig is None:
+        trig = angle_trig(state)
     derivative(state, Ua, Wr, p, k1, trig)
     for i in range(12):
         tmp[..., i] = state[..., i] + 0.5 * dt * k1[..., i]
@@ -171,9 +175,11 @@ def rk4_step(state, Ua, Wr, p, dt, k1, k2, k3, k4, tmp):
         )
 
 
-def euler_step(state, Ua, Wr, p, dt, k1):
-    """One explicit Euler step in place, inputs held."""
-    derivative(state, Ua, Wr, p, k1, angle_trig(state))
+def euler_step(state, Ua, Wr, p, dt, k1, trig=None):
+    """One explicit Euler step in place, inputs held; ``trig`` as in :func:`rk4_step`."""
+    if trig is None:
+        trig = angle_trig(state)
+    derivative(state, Ua, Wr, p, k1, trig)
     for i in range(12):
         state[..., i] = state[..., i] + dt * k1[..., i]
 

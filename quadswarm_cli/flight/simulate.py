@@ -29,7 +29,6 @@ Integrator = Literal["rk4", "euler"]
 
 _jit = numba.njit(cache=True, error_model="numpy", inline="always")
 _switching = _jit(model.switching)
-_smc_inputs = _jit(model.smc_inputs)
 _rotor_map = _jit(model.rotor_map)
 _diverged = _jit(model.diverged)
 
@@ -83,22 +82,22 @@ def _stage_trig(trig, state, h, k):
 
 _angle_trig = _jit(model.angle_trig)
 _derivative = _jit(_rebind(model.derivative, angle_trig=_angle_trig))
-_smc_inputs = _jit(_rebind(model.smc_inputs, switching=_switching))
+_smc_inputs = _jit(_rebind(model.smc_inputs, switching=_switching, angle_trig=_angle_trig))
 _rk4_step = _jit(_rebind(model.rk4_step, derivative=_derivative, angle_trig=_angle_trig,
                          stage_trig=_stage_trig))
 _euler_step = _jit(_rebind(model.euler_step, derivative=_derivative, angle_trig=_angle_trig))
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _advance(s, Ua, Wr, p, dt, use_rk4, work):
+def _advance(s, Ua, Wr, p, dt, use_rk4, work, trig):
     """The step both flight loops take: integrate ``s (12,)`` over ``dt`` with the
     inputs ``Ua`` held; a state that diverges is restored and False is returned.
-    ``work (6, 12)`` is scratch."""
+    ``work (6, 12)`` is scratch; ``trig`` is ``angle_trig(s)`` (the control's too)."""
     work[5] = s
     if use_rk4:
-        _rk4_step(s, Ua, Wr, p, dt, work[0], work[1], work[2], work[3], work[4])
+        _rk4_step(s, Ua, Wr, p, dt, work[0], work[1], work[2], work[3], work[4], trig)
     else:
-        _euler_step(s, Ua, Wr, p, dt, work[0])
+        _euler_step(s, Ua, Wr, p, dt, work[0], trig)
     if _diverged(s):
         s[:] = work[5]
         return False
@@ -191,13 +190,15 @@ def _fly_kernel(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record,
         ybuf = np.empty((n_steps + 1 if stats else 0, 4))
         Wr = 0.0  # hover: all rotors equal
         frozen = False
+        trig = _angle_trig(s)
         div_step[b] = -1
         for k in range(n_steps + 1):
             if frozen:
                 for c in range(4):
                     Ua[c] = 0.0
             else:
-                _smc_inputs(s, ref[k], gains[b], Wr, phi_b, p, U)
+                trig = _angle_trig(s)  # one sin/cos per angle for the control and stage 1
+                _smc_inputs(s, ref[k], gains[b], Wr, phi_b, p, U, trig)
                 Wr = _rotor_map(U, p, Ua)
             yk[0] = s[5]
             yk[1] = s[0]
@@ -217,7 +218,7 @@ def _fly_kernel(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record,
                         ua_sum[c] += abs(Ua[c])
             if frozen or k == n_steps:
                 continue
-            if not _advance(s, Ua, Wr, p, dt, use_rk4, work):
+            if not _advance(s, Ua, Wr, p, dt, use_rk4, work, trig):
                 frozen = True
                 div_step[b] = k + 1
         if stats:
@@ -442,9 +443,10 @@ def position_controlled_step(states, u, gains, Wr, p, dt, phi_b, use_rk4, ok, Ua
         phi_d, theta_d, U1 = _position_loop(u[i, 0], u[i, 1], uz, s[2], s[0], s[1], p)
         ref[1, 0] = phi_d
         ref[2, 0] = theta_d
-        _smc_inputs(s, ref, gains[i], Wr[i], phi_b, p, U)
+        trig = _angle_trig(s)
+        _smc_inputs(s, ref, gains[i], Wr[i], phi_b, p, U, trig)
         U[0] = U1
         Wr[i] = _rotor_map(U, p, Ua)
         for c in range(4):
             Ua_out[i, c] = Ua[c]
-        ok[i] = _advance(s, Ua, Wr[i], p, dt, use_rk4, work)
+        ok[i] = _advance(s, Ua, Wr[i], p, dt, use_rk4, work, trig)
