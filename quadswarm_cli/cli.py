@@ -179,7 +179,7 @@ def tune(
     quiet: QuietOpt = False,
     json_: JsonOpt = False,
 ) -> None:
-    """Tune the SMC gains by PSO (or the DE baseline); checkpointed, resumable.
+    """Tune the SMC gains by PSO (or DE, CMA-ES, random search); checkpointed, resumable.
 
     Example: quadswarm tune pso_quick --out quick.h5   (a few seconds);
     quadswarm tune configs/pso_30x100.yaml  (the thesis's final setup, ~20 s)
@@ -191,7 +191,9 @@ def tune(
 
     cfg = _load(config, set_, "tune")
     path = _output_path(config, cfg, out)
-    label = f"{cfg.optimizer} {cfg.pso.particles}x{cfg.pso.steps}"
+    from quadswarm_cli.runners.tune import run_label
+
+    label = run_label(cfg)
     try:
         with StepProgress(label, quiet) as progress:
             result = api.tune(cfg, checkpoint=partial_path(path), resume=resume, fresh=fresh,

@@ -1,4 +1,5 @@
-"""quadswarm tune: determinism, resume (also after kill -9), thesis comparison, DE, tables."""
+"""quadswarm tune: determinism, resume (also after kill -9, every optimizer), thesis
+comparison, the other optimizers' layout, tables."""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ import pytest
 import yaml
 
 from quadswarm_cli.config.loader import load, normalized_yaml
-from quadswarm_cli.runners.tune import de_budget
+from quadswarm_cli.tuning.optimizers import OPTIMIZERS
 
 from .conftest import invoke, run_tune
 from .h5compare import assert_same as _assert_same
@@ -85,8 +86,9 @@ def test_resume_after_an_interrupt_equals_the_uninterrupted_run(tmp_path):
 
 
 @pytest.mark.slow
-def test_resume_after_kill_9_equals_the_uninterrupted_run(tmp_path):
-    text = SMALL.replace("steps: 6", "steps: 40")
+@pytest.mark.parametrize("optimizer", sorted(OPTIMIZERS))
+def test_resume_after_kill_9_equals_the_uninterrupted_run(tmp_path, optimizer):
+    text = SMALL.replace("steps: 6", "steps: 40") + f"optimizer: {optimizer}\n"
     cfg = _cfg(tmp_path, text)
     exe = [sys.executable, "-m", "quadswarm_cli.cli", "tune", str(cfg), "-q"]
     full = tmp_path / "full.h5"
@@ -162,22 +164,26 @@ def test_pso_beats_every_thesis_gain_set_under_the_same_cost(tmp_path):
     assert res.thesis.cost.tolist() == thesis_costs.tolist()
 
 
-def test_de_baseline_uses_the_same_budget_and_layout(runner, tmp_path):
-    cfg = _cfg(tmp_path, SMALL + "optimizer: de\n")
-    out = tmp_path / "de.h5"
+@pytest.mark.parametrize("optimizer,size", [("de", 5), ("cma", 10), ("random", 5)])
+def test_other_optimizers_use_the_same_budget_and_layout(runner, tmp_path, optimizer, size):
+    cfg = _cfg(tmp_path, SMALL + f"optimizer: {optimizer}\n")
+    out = tmp_path / "o.h5"
     r = invoke(runner, "tune", cfg, "--out", out, "-q")
     assert r.exit_code == 0, r.output
-    pop, gens = de_budget(5, 6)
+    budget = 2 * 5 + 5 * 6  # PSO's 2N + N kf, the default budget.evaluations
     with h5py.File(out) as f:
-        assert f.attrs["optimizer"] == "de"
-        assert f["history/positions"].shape == (gens + 1, pop, 8)
-        assert f.attrs["evaluations"] == pop * (gens + 1)
-        assert abs(f.attrs["evaluations"] - (2 * 5 + 5 * 6)) <= pop
+        assert f.attrs["optimizer"] == optimizer
+        assert f["history"].attrs["optimizer"] == optimizer
+        assert f["history/positions"].shape == (budget // size, size, 8)
+        assert f.attrs["evaluations"] == budget
+        assert "weights" not in f["history"]
+        costs = f["history/costs"][...]
         best = f["history/best_cost"][...]
-        assert np.all(np.diff(best) <= 0)
+        # best so far: the running minimum of every generation's costs
+        np.testing.assert_array_equal(best, np.minimum.accumulate(costs.min(axis=1)))
         assert f["best/cost"].attrs["total"] == pytest.approx(best[-1], rel=1e-12)
-        assert np.all(f["history/costs"][...] >= best[-1])
-    again = tmp_path / "de2.h5"
+        np.testing.assert_array_equal(f["best/gains"][...], f["history/best"][-1])
+    again = tmp_path / "o2.h5"
     invoke(runner, "tune", cfg, "--out", again, "-q")
     _assert_same(_contents(out), _contents(again))
 

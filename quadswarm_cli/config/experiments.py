@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field, create_model, model_validator
 
 from quadswarm_cli.config.common import (
     Bounds,
@@ -20,6 +20,7 @@ from quadswarm_cli.config.common import (
 from quadswarm_cli.flight.params import GAIN_NAMES, Vehicle, make_vehicle
 from quadswarm_cli.flight.signals import SignalSpec
 from quadswarm_cli.tuning.cost import TERMS, CostSettings, FlightSetup
+from quadswarm_cli.tuning.optimizers import OPTIMIZERS, Problem
 
 
 class FlightExperiment(Strict):
@@ -55,23 +56,57 @@ class SimulateConfig(FlightExperiment):
         return self
 
 
-class PSOConfig(Strict):
-    """Particle swarm settings (docs/model.md section 4)."""
+class BudgetConfig(Strict):
+    """The evaluation budget every optimizer runs at."""
 
-    particles: int = Field(30, ge=2, le=100_000, description="N")
-    steps: int = Field(100, ge=1, le=100_000, description="kf")
-    r_mode: Literal["particle", "dimension"] = Field(
-        "particle", description="r1, r2 drawn per particle (thesis) or per dimension"
-    )
+    evaluations: int | None = Field(
+        None, ge=1, le=1_000_000_000,
+        description="cost evaluations (gain sets); null: the PSO's 2N + N kf of `pso:`")
 
 
-class TuneConfig(FlightExperiment):
-    """``quadswarm tune``: search the SMC gains that minimise the cost."""
+class _TuneBase(FlightExperiment):
+    """``quadswarm tune``: search the SMC gains that minimise the cost, with one of the
+    optimizers of :data:`~quadswarm_cli.tuning.optimizers.OPTIMIZERS` (each has its own
+    section, named like it) at the budget ``budget.evaluations``."""
 
     kind: Literal["tune"]
-    optimizer: Literal["pso", "de"] = "pso"
-    pso: PSOConfig = PSOConfig()
+    optimizer: Literal[tuple(OPTIMIZERS)] = "pso"  # type: ignore[valid-type]
+    budget: BudgetConfig = BudgetConfig()
     seed: int = Field(0, ge=0, description="seed of the one numpy Generator of the run")
+
+    @property
+    def evaluations(self) -> int:
+        """The budget: ``budget.evaluations``, else the PSO's ``2N + N kf``."""
+        if self.budget.evaluations is not None:
+            return self.budget.evaluations
+        n, kf = self.pso.particles, self.pso.steps  # type: ignore[attr-defined]
+        return 2 * n + n * kf
+
+    @property
+    def optimizer_settings(self) -> Strict:
+        """The section of the chosen optimizer."""
+        return getattr(self, self.optimizer)
+
+    def problem(self) -> Problem:
+        """What the optimizer is told: bounds, budget, default population (N)."""
+        lower, upper = bounds_of(self.bounds)
+        return Problem(lower, upper, self.evaluations,
+                       population=self.pso.particles)  # type: ignore[attr-defined]
+
+    @model_validator(mode="after")
+    def _budget_fits(self) -> _TuneBase:
+        problem = self.problem()
+        why = OPTIMIZERS[self.optimizer].check(self.optimizer_settings, problem)
+        if why is not None:
+            raise ValueError(why)
+        return self
+
+
+#: one section per optimizer, from the registry: ``pso:``, ``de:``, ``cma:``, ``random:``
+TuneConfig = create_model(
+    "TuneConfig", __base__=_TuneBase, __doc__=_TuneBase.__doc__,
+    **{name: (opt.Settings, opt.Settings()) for name, opt in OPTIMIZERS.items()})
+PSOConfig = OPTIMIZERS["pso"].Settings
 
 
 def vehicle_of(cfg: VehicleConfig) -> Vehicle:

@@ -185,8 +185,11 @@ def _tune_figures(r: TuneResult) -> Iterator[tuple[str, Figure]]:
     n_rec, n = costs.shape
     partial = r.partial
     planned = (cfg.get("pso") or {}).get("steps")
-    if opt == "de":
-        member, step, head = "member", "generation", f"DE, population {n}"
+    if opt != "pso":
+        from quadswarm_cli.tuning.optimizers import OPTIMIZERS
+
+        name = OPTIMIZERS[opt].label if opt in OPTIMIZERS else opt
+        member, step, head = "member", "generation", f"{name}, population {n}"
         steps = f"{n_rec - 1} generations"
     else:
         member, step, head = "particle", "step", f"PSO, N = {n}"

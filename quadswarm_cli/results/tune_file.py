@@ -8,12 +8,14 @@ Layout: root attributes (besides the common ones) ``seed``, ``optimizer``,
   the initial population), ``particle (N)``, ``weight`` = W, P, G;
   ``positions (step, particle, gain)``, ``costs (step, particle)``,
   ``best (step, gain)``, ``best_cost (step)`` and, for PSO, ``weights (step, weight)``;
+  one layout for every optimizer (``particle`` = the members of a generation);
 * ``/best`` (finished runs): ``gains (gain)``, ``cost``, ``response/{step,sine}``;
 * ``/thesis`` (when the setup matches a thesis table; attribute ``table``):
   coordinate ``thesis_run``; ``gains (thesis_run, gain)``, ``cost``,
   ``particles``, ``steps``, ``hours (thesis_run)``;
 * ``/checkpoint`` (partial files only): the optimizer's state arrays (axes
-  named ``n<length>``) and the attribute ``rng_state`` (JSON).
+  named ``n<length>``) and the attributes ``rng_state`` and ``state`` (the
+  rest of the optimizer's state), both JSON.
 
 A partial file has the history so far plus ``/checkpoint`` and no ``/best``.
 """
@@ -87,6 +89,7 @@ def write(f: h5py.File, r: TuneResult) -> None:
             arr = np.asarray(data)
             schema.variable(c, name, arr, tuple(f"n{n}" for n in arr.shape), "1")
         c.attrs["rng_state"] = json.dumps(r.rng_state)
+        c.attrs["state"] = json.dumps(r.checkpoint_meta)
 
 
 def _write_thesis(f: h5py.File, t: ThesisComparison) -> None:
@@ -112,11 +115,12 @@ def read(f: h5py.File, base: dict) -> TuneResult:
         t = f["thesis"]
         thesis = ThesisComparison(str(t.attrs["table"]), t["gains"][...], t["cost"][...],
                                   t["particles"][...], t["steps"][...], t["hours"][...])
-    checkpoint, rng_state = {}, None
+    checkpoint, rng_state, meta = {}, None, {}
     if "checkpoint" in f:
         c = f["checkpoint"]
         checkpoint = {k: c[k][...] for k in c if not c[k].is_scale}
         rng_state = json.loads(c.attrs["rng_state"])
+        meta = json.loads(c.attrs["state"]) if "state" in c.attrs else {}
     return TuneResult(
         **base, seed=int(a["seed"]), optimizer=str(a["optimizer"]), history=history,
         best_gains=best["gains"][...] if best is not None else None,
@@ -126,4 +130,5 @@ def read(f: h5py.File, base: dict) -> TuneResult:
         thesis=thesis, evaluations=int(a["evaluations"]), simulations=int(a["simulations"]),
         sessions=int(a["sessions"]), started=str(a["started"]),
         finished=str(a["finished"]) if "finished" in a else None,
-        partial=bool(a["partial"]), checkpoint=checkpoint, rng_state=rng_state)
+        partial=bool(a["partial"]), checkpoint=checkpoint, checkpoint_meta=meta,
+        rng_state=rng_state)

@@ -211,7 +211,7 @@ class TuneResult(Result):
     ``best_response`` its flights, ``history`` (:class:`History`), ``thesis``
     (:class:`ThesisComparison`, when the run's setup matches a thesis table).
     A partial result (a checkpoint) has no winner yet but ``checkpoint`` (the
-    optimizer's arrays) and ``rng_state``.
+    optimizer's arrays), ``checkpoint_meta`` (the rest of its state) and ``rng_state``.
     """
 
     kind: ClassVar[str] = "tune"
@@ -229,6 +229,8 @@ class TuneResult(Result):
     finished: str | None = None
     partial: bool = False
     checkpoint: dict[str, np.ndarray] = field(default_factory=dict)
+    #: the JSON-able part of the optimizer's state (the arrays are ``checkpoint``)
+    checkpoint_meta: dict[str, Any] = field(default_factory=dict)
     rng_state: dict[str, Any] | None = None
     #: where this run was checkpointed (in memory only): ``save`` removes it once the
     #: result file is written

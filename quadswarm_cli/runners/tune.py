@@ -1,9 +1,8 @@
-"""``kind: tune``: PSO (or the DE baseline) over the SMC gains, in memory, optionally
-checkpointed every step."""
+"""``kind: tune``: any optimizer of the registry over the SMC gains, in memory, optionally
+checkpointed every generation."""
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -11,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quadswarm_cli.config.experiments import TuneConfig, bounds_of, cost_of, flight_setup_of
+from quadswarm_cli.config.experiments import TuneConfig, cost_of, flight_setup_of
 from quadswarm_cli.config.loader import normalized_yaml
 from quadswarm_cli.errors import ConfigError, ResultFileError
 from quadswarm_cli.results import (
@@ -24,8 +23,9 @@ from quadswarm_cli.results import (
     open_result,
 )
 from quadswarm_cli.results.types import responses_of
-from quadswarm_cli.tuning import pso, thesis
+from quadswarm_cli.tuning import thesis
 from quadswarm_cli.tuning.cost import CostSettings, FlightSetup, evaluate
+from quadswarm_cli.tuning.optimizers import OPTIMIZERS, Optimizer, generations
 
 #: progress(k, kf, best_cost, evaluations, seconds this session)
 StepCallback = Callable[[int, int, float, int, float], None]
@@ -44,10 +44,26 @@ class _Objective:
         return ev.total
 
 
-def _pso_rows(s: pso.PSOState, kf: int) -> History:
-    w = np.column_stack(pso.pso_weights(np.array([s.k]), kf))
-    return History(s.x[None].copy(), s.cost[None].copy(), s.gbest[None].copy(),
-                   np.array([s.gbest_cost]), w)
+def _row(opt: Optimizer) -> History:
+    """The generation just told, as one history row."""
+    g = opt.record()
+    best, best_cost = opt.best()
+    w = None if g.weights is None else g.weights[None].copy()
+    return History(g.positions[None].copy(), g.costs[None].copy(), best[None].copy(),
+                   np.array([best_cost]), w)
+
+
+def planned_generations(cfg: TuneConfig) -> int:
+    """The index of the last generation the budget allows (row 0 is the first)."""
+    first, later = OPTIMIZERS[cfg.optimizer].sizes(cfg.optimizer_settings, cfg.problem())
+    return (cfg.evaluations - first) // later
+
+
+def run_label(cfg: TuneConfig) -> str:
+    """``pso 30x100`` (N x kf), or e.g. ``de 3060 evaluations``."""
+    if cfg.optimizer == "pso" and cfg.budget.evaluations is None:
+        return f"pso {cfg.pso.particles}x{cfg.pso.steps}"
+    return f"{cfg.optimizer} {cfg.evaluations} evaluations"
 
 
 def tune(
@@ -61,28 +77,30 @@ def tune(
     """Run the tuning described by ``cfg`` and return its result (nothing is written
     unless ``checkpoint`` is given).
 
+    The optimizer ``cfg.optimizer`` (:data:`~quadswarm_cli.tuning.optimizers.OPTIMIZERS`)
+    is driven through its ask/tell protocol: whole generations while the next one
+    fits the budget ``cfg.evaluations``, each evaluated in one batched call and
+    recorded as one history row.
+
     Parameters
     ----------
     checkpoint:
-        A file rewritten atomically after every PSO step with the whole state
-        (history, swarm, RNG state), from which ``resume=True`` continues. It
-        is left in place when the run ends; ``TuneResult.save`` removes it once
-        the result file is written. An existing checkpoint is an error unless
-        ``resume`` or ``fresh`` (start again over it) is given.
+        A file rewritten atomically after every generation with the whole state
+        (history, optimizer state, RNG state), from which ``resume=True``
+        continues. It is left in place when the run ends; ``TuneResult.save``
+        removes it once the result file is written. An existing checkpoint is an
+        error unless ``resume`` or ``fresh`` (start again over it) is given.
     progress:
-        Called after the initialisation and every step.
+        Called after every generation as ``progress(k, K, best, evaluations,
+        seconds)``, ``k = 0 .. K``.
 
     Same config and seed give the same result, timings aside, with or without
     interruptions.
     """
-    if cfg.optimizer == "de":
-        if resume:
-            raise ConfigError("optimizer: de runs are not checkpointed; run again without "
-                              "--resume", path="optimizer")
-        return _tune_de(cfg, progress)
     setup, cost = flight_setup_of(cfg), cost_of(cfg.cost)
-    lower, upper = bounds_of(cfg.bounds)
-    n, kf = cfg.pso.particles, cfg.pso.steps
+    method = OPTIMIZERS[cfg.optimizer]
+    settings, problem = cfg.optimizer_settings, cfg.problem()
+    budget, last = cfg.evaluations, planned_generations(cfg)
     config_yaml = normalized_yaml(cfg)
     objective = _Objective(setup, cost)
     ckpt = None if checkpoint is None else Path(checkpoint)
@@ -99,9 +117,9 @@ def tune(
                 "refusing to resume. Use the same config and --set overrides, or --fresh.")
         if not rec.partial or not rec.checkpoint or rec.rng_state is None:
             raise ResultFileError(f"{ckpt}: no checkpoint in this file; cannot resume")
-        state = pso.PSOState.from_arrays(rec.checkpoint)
         rng = np.random.default_rng()
         rng.bit_generator.state = rec.rng_state
+        opt = method.from_state(problem, settings, rng, rec.checkpoint, rec.checkpoint_meta)
         objective.simulations = rec.simulations
         rec.sessions += 1
         elapsed_before = rec.elapsed_s
@@ -111,34 +129,25 @@ def tune(
                 f"{ckpt}: a partial run of this output exists; continue it with --resume "
                 "or discard it with --fresh")
         rng = np.random.default_rng(cfg.seed)
-        state = pso.initialize(objective, lower, upper, n, rng)
+        opt = method.create(problem, settings, rng)
         rec = TuneResult(config_yaml=config_yaml, **new_result_fields(), seed=cfg.seed,
-                         optimizer="pso", history=_pso_rows(state, kf), started=now_iso(),
-                         partial=True)
+                         optimizer=cfg.optimizer, started=now_iso(), partial=True)
         elapsed_before = 0.0
 
-    def save_checkpoint() -> None:
-        rec.checkpoint = state.to_arrays()
+    for used in generations(opt, objective, budget, rec.evaluations):
+        rec.evaluations = used
+        row = _row(opt)
+        rec.history = row if rec.history is None else rec.history.append(row)
+        rec.checkpoint, rec.checkpoint_meta = opt.state()
         rec.rng_state = rng.bit_generator.state
-        rec.evaluations = state.evaluations
         rec.simulations = objective.simulations
         rec.elapsed_s = elapsed_before + time.perf_counter() - t0
         if ckpt is not None:
             rec.save(ckpt)
-
-    if not resume:
-        save_checkpoint()
-    if progress:
-        progress(state.k, kf, state.gbest_cost, state.evaluations, time.perf_counter() - t0)
-    while state.k < kf:
-        state = pso.step(state, objective, lower, upper, kf, rng, cfg.pso.r_mode)
-        rec.history = rec.history.append(_pso_rows(state, kf))
-        save_checkpoint()
         if progress:
-            progress(state.k, kf, state.gbest_cost, state.evaluations,
-                     time.perf_counter() - t0)
-    rec.evaluations, rec.simulations = state.evaluations, objective.simulations
-    return _finish(rec, state.gbest, setup, cost, elapsed_before + time.perf_counter() - t0,
+            progress(rec.history.generations - 1, last, rec.history.best_cost[-1],
+                     rec.evaluations, time.perf_counter() - t0)
+    return _finish(rec, opt.best()[0], setup, cost, elapsed_before + time.perf_counter() - t0,
                    ckpt)
 
 
@@ -160,54 +169,3 @@ def _finish(rec: TuneResult, best_gains: np.ndarray, setup: FlightSetup, cost: C
                    best_cost=Cost.from_evaluation(best), best_response=responses_of(best),
                    thesis=comparison, finished=now_iso(), elapsed_s=elapsed, partial=False,
                    checkpoint={}, rng_state=None, checkpoint_path=ckpt)
-
-
-def de_budget(n: int, kf: int) -> tuple[int, int]:
-    """DE population and generations for PSO's budget ``2N + N kf`` cost evaluations."""
-    pop = max(5, n)
-    generations = max(1, math.ceil((2 * n + n * kf) / pop) - 1)
-    return pop, generations
-
-
-def _tune_de(cfg: TuneConfig, progress: StepCallback | None) -> TuneResult:
-    """scipy's differential evolution at PSO's evaluation budget, same batched objective."""
-    from scipy.optimize import differential_evolution
-
-    setup, cost = flight_setup_of(cfg), cost_of(cfg.cost)
-    lower, upper = bounds_of(cfg.bounds)
-    objective = _Objective(setup, cost)
-    pop, generations = de_budget(cfg.pso.particles, cfg.pso.steps)
-    rng = np.random.default_rng(cfg.seed)
-    init = lower + rng.random((pop, lower.size)) * (upper - lower)
-    started = now_iso()
-    t0 = time.perf_counter()
-    rows: dict[str, list] = {"positions": [], "costs": [], "best": [], "best_cost": []}
-    best = [np.inf, None]
-    evaluations = [0]
-
-    def func(x: np.ndarray) -> np.ndarray:  # vectorized: x (8, S) -> (S,)
-        xs = np.ascontiguousarray(x.T)
-        c = objective(xs)
-        evaluations[0] += xs.shape[0]
-        j = int(np.argmin(c))
-        if c[j] < best[0]:
-            best[0], best[1] = float(c[j]), xs[j].copy()
-        rows["positions"].append(xs)
-        rows["costs"].append(c)
-        rows["best"].append(best[1].copy())
-        rows["best_cost"].append(best[0])
-        if progress:
-            progress(len(rows["costs"]) - 1, generations, best[0], evaluations[0],
-                     time.perf_counter() - t0)
-        return c
-
-    differential_evolution(
-        func, list(zip(lower, upper, strict=True)), init=init, maxiter=generations,
-        tol=0.0, atol=0.0, polish=False, vectorized=True, updating="deferred", rng=rng,
-    )
-    history = History(*(np.stack([np.asarray(v) for v in rows[k]])
-                        for k in ("positions", "costs", "best", "best_cost")))
-    rec = TuneResult(config_yaml=normalized_yaml(cfg), **new_result_fields(), seed=cfg.seed,
-                     optimizer="de", history=history, started=started,
-                     evaluations=evaluations[0], simulations=objective.simulations)
-    return _finish(rec, best[1], setup, cost, time.perf_counter() - t0, None)

@@ -57,10 +57,14 @@ __all__ = [
     "Objective",
     "PSOState",
     "RMode",
+    "accept",
+    "initial_points",
     "initialize",
+    "propose",
     "pso_weights",
     "reflect",
     "run",
+    "start",
     "step",
 ]
 
@@ -400,11 +404,25 @@ def initialize(
         For invalid bounds, ``n_particles < 2``, or an objective result of the
         wrong shape or with non-finite values.
     """
+    points = initial_points(lower, upper, n_particles, rng)
+    return start(points, _evaluate(objective, points))
+
+
+def initial_points(lower: npt.ArrayLike, upper: npt.ArrayLike, n_particles: int,
+                   rng: np.random.Generator) -> np.ndarray:
+    """The ``(2 N, D)`` points :func:`initialize` evaluates: one draw
+    ``rng.random((2 N, D))`` scaled into the box; rows ``j`` and ``N + j`` are
+    particle ``j``'s two points."""
     lo, hi = _check_bounds(lower, upper)
     n = _check_int("n_particles", n_particles, 2)
     u = rng.random((2 * n, lo.shape[0]))
-    points = np.clip(lo + u * (hi - lo), lo, hi)
-    cost = _evaluate(objective, points)
+    return np.clip(lo + u * (hi - lo), lo, hi)
+
+
+def start(points: np.ndarray, cost: np.ndarray) -> PSOState:
+    """The swarm at ``k = 0`` from the :func:`initial_points` and their costs ``(2 N,)``
+    (the second half of :func:`initialize`)."""
+    n = points.shape[0] // 2
     first_better = cost[:n] <= cost[n:]  # (N,); ties keep the first point
     better = np.where(first_better[:, None], points[:n], points[n:])
     worse = np.where(first_better[:, None], points[n:], points[:n])
@@ -469,6 +487,20 @@ def step(
         of the wrong dimension, or an objective result of the wrong shape or
         with non-finite values.
     """
+    x_new, v_new = propose(state, lower, upper, kf, rng, r_mode)
+    return accept(state, x_new, v_new, _evaluate(objective, x_new))
+
+
+def propose(
+    state: PSOState,
+    lower: npt.ArrayLike,
+    upper: npt.ArrayLike,
+    kf: int,
+    rng: np.random.Generator,
+    r_mode: RMode = "particle",
+) -> tuple[np.ndarray, np.ndarray]:
+    """The moves of :func:`step` before evaluation: ``(x_new, v_new)`` (N, D), drawn
+    and reflected exactly as :func:`step` documents."""
     lo, hi = _check_bounds(lower, upper)
     kf = _check_int("kf", kf, 1)
     _check_r_mode(r_mode)
@@ -486,9 +518,14 @@ def step(
     x = state.x
     v_new = W * state.v + P * r1 * (state.pbest - x) + G * r2 * (state.gbest - x)  # (3.1)
     x_new = x + v_new  # (3.1)
-    x_new, v_new = reflect(x_new, v_new, lo, hi)
-    cost = _evaluate(objective, x_new)
+    return reflect(x_new, v_new, lo, hi)
 
+
+def accept(state: PSOState, x_new: np.ndarray, v_new: np.ndarray,
+           cost: np.ndarray) -> PSOState:
+    """The swarm at ``k + 1`` from :func:`propose`'s moves and their costs ``(N,)``
+    (the second half of :func:`step`)."""
+    n = state.x.shape[0]
     improved = cost < state.pbest_cost  # strictly better replaces
     pbest = np.where(improved[:, None], x_new, state.pbest)
     pbest_cost = np.where(improved, cost, state.pbest_cost)
