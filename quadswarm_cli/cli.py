@@ -273,6 +273,52 @@ def tables(
 
 @app.command()
 @reports_errors
+def compare(
+    dir_or_sweep: Annotated[str, typer.Argument(
+        metavar="DIR_OR_SWEEP",
+        help="A finished sweep's directory, or its sweep file (sweeps/optimizers).")],
+    baseline: Annotated[str | None, typer.Option(
+        help="The configuration the others are tested against: its label "
+             "(optimizer=pso) or its value (pso); default the first.")] = None,
+    out_dir: Annotated[Path | None, typer.Option(
+        help="Where Markdown/CSV/PNG go (default: the sweep directory's compare/).")] = None,
+    quiet: QuietOpt = False,
+    json_: JsonOpt = False,
+) -> None:
+    """Compare the configurations of a finished tune sweep over their seeds.
+
+    Final cost median, IQR, min, max; evaluations to 1 % of the best cost any run
+    reached; Mann-Whitney U p-value against the baseline; convergence and box plots.
+
+    Example: quadswarm sweep sweeps/optimizers, then
+    quadswarm compare sweeps/optimizers --baseline pso
+    """
+    from rich.table import Table
+
+    from quadswarm_cli.report.compare import caption, table, write_comparison
+    from quadswarm_cli.runners.compare import compare as run_compare
+
+    result = run_compare(dir_or_sweep, baseline)
+    target = out_dir or Path(result.source) / "compare"
+    written = write_comparison(result, target)
+    if json_:
+        emit({"kind": "compare", **result.as_dict(), "out_dir": target,
+              "written": [str(p) for p in written]})
+        return
+    con = console(quiet)
+    header, rows = table(result)
+    t = Table(title=f"{result.source}: final best cost over seeds (baseline {result.baseline})")
+    for h in header:
+        t.add_column(h, justify="left" if h == "configuration" else "right")
+    for r in rows:
+        t.add_row(*r)
+    con.print(t)
+    con.print(caption(result), highlight=False)
+    con.print(f"wrote {', '.join(p.name for p in written)} under {target}")
+
+
+@app.command()
+@reports_errors
 def show(
     file: Annotated[Path, typer.Argument(help="A quadswarm result file (.h5).")],
     partial: Annotated[bool, typer.Option(

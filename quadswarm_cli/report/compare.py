@@ -1,0 +1,148 @@
+"""A :class:`~quadswarm_cli.runners.compare.Comparison` as Markdown, CSV and figures.
+
+Files (:func:`write_comparison`): ``compare.md`` (rounded, for people),
+``compare.csv`` (numbers at full precision; an empty cell where a value does
+not exist: the baseline's own p-value, a median never reached),
+``convergence.png`` (median best-so-far cost against evaluations with the
+interquartile band, log cost) and ``final_costs.png`` (a box plot of the final
+costs over seeds). Figures are built without pyplot.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from quadswarm_cli.runners.compare import Comparison
+
+CSV_COLUMNS = ("configuration", "overrides", "n_seeds", "final_median", "final_q1", "final_q3",
+               "final_iqr", "final_min", "final_max", "evals_to_1pct_median", "reached_1pct",
+               "p_value")
+
+
+def _g(v: float | None, digits: int = 4) -> str:
+    if v is None or not math.isfinite(v):
+        return "-"
+    return f"{v:.{digits}g}"
+
+
+def table(c: Comparison) -> tuple[list[str], list[list[str]]]:
+    """The people's table: header and rows of rounded cells."""
+    pct = f"{c.tolerance * 100:g} %"
+    header = ["configuration", "n", "median J", "IQR", "min", "max", f"evaluations to {pct}",
+              "reached", "p vs baseline"]
+    rows = []
+    for s in c.configurations:
+        q = s.stats
+        p = "baseline" if s.p_value is None else f"{s.p_value:.2g}"
+        rows.append([s.label, str(len(s.seeds)), _g(q.median), _g(q.iqr, 2), _g(q.minimum),
+                     _g(q.maximum), _g(s.to_target_median), f"{s.reached}/{len(s.seeds)}", p])
+    return header, rows
+
+
+def caption(c: Comparison) -> str:
+    return (f"Final best cost J over seeds; evaluations to come within {c.tolerance * 100:g} % "
+            f"of the best J any run reached ({c.best_cost:.6g}, so J <= {c.target:.6g}): "
+            f"median over seeds ('-': half or more never did) and how many did; p: two-sided "
+            f"Mann-Whitney U of the final costs against the baseline {c.baseline}.")
+
+
+def to_markdown(c: Comparison) -> str:
+    header, rows = table(c)
+    lines = [f"## Comparison of {c.source}", "", caption(c), "",
+             "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def _cell(v: float | None) -> str:
+    return "" if v is None or not math.isfinite(v) else repr(float(v))
+
+
+def to_csv(c: Comparison) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(CSV_COLUMNS)
+    for s in c.configurations:
+        q = s.stats
+        w.writerow([s.label, json.dumps(s.overrides, separators=(",", ":")), len(s.seeds),
+                    *(_cell(v) for v in (q.median, q.q1, q.q3, q.iqr, q.minimum, q.maximum,
+                                         s.to_target_median)),
+                    s.reached, _cell(s.p_value)])
+    return buf.getvalue()
+
+
+def convergence_figure(c: Comparison) -> Figure:
+    """Median best-so-far cost against evaluations, the interquartile band shaded."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(7.0, 4.2), layout="constrained")
+    ax = fig.add_subplot()
+    for s in c.configurations:
+        (line,) = ax.plot(s.grid, s.curve[1], label=f"{s.label} (n = {len(s.seeds)})")
+        ax.fill_between(s.grid, s.curve[0], s.curve[2], color=line.get_color(), alpha=0.2,
+                        linewidth=0)
+    ax.axhline(c.target, color="0.4", linestyle=":", linewidth=1,
+               label=f"best J + {c.tolerance * 100:g} %")
+    ax.set_yscale("log")
+    lo, hi = ax.get_ylim()
+    if hi / lo < 10:  # less than a decade: plain numbers on the ticks
+        from matplotlib.ticker import FuncFormatter
+
+        plain = FuncFormatter(lambda v, _: f"{v:g}")
+        ax.yaxis.set_major_formatter(plain)
+        ax.yaxis.set_minor_formatter(plain)
+    ax.set_xlabel("cost evaluations [-]")
+    ax.set_ylabel("best cost so far J [-]")
+    ax.set_title("median over seeds, interquartile band")
+    ax.legend(fontsize="small")
+    ax.grid(True, which="both", alpha=0.3)
+    return fig
+
+
+def final_cost_figure(c: Comparison) -> Figure:
+    """Box plot of the final best costs over seeds, one box per configuration."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(7.0, 4.2), layout="constrained")
+    ax = fig.add_subplot()
+    data = [s.final for s in c.configurations]
+    ax.boxplot(data, tick_labels=[s.label for s in c.configurations])
+    for i, d in enumerate(data, start=1):
+        ax.plot(np.full(d.size, i), d, "o", color="0.3", markersize=3, alpha=0.6)
+    lo = min(float(d.min()) for d in data)
+    hi = max(float(d.max()) for d in data)
+    if lo > 0 and hi / lo > 10:
+        ax.set_yscale("log")
+    ax.set_ylabel("final best cost J [-]")
+    ax.set_title("final cost over seeds (box: quartiles, whiskers: 1.5 IQR)")
+    ax.grid(True, axis="y", alpha=0.3)
+    return fig
+
+
+def figures(c: Comparison) -> dict[str, Figure]:
+    return {"convergence": convergence_figure(c), "final_costs": final_cost_figure(c)}
+
+
+def write_comparison(c: Comparison, out_dir: Path) -> list[Path]:
+    """Write ``compare.md``, ``compare.csv`` and the two PNGs into ``out_dir``."""
+    from quadswarm_cli.report.plots import save_figures
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, text in (("compare.md", to_markdown(c)), ("compare.csv", to_csv(c))):
+        path = out_dir / name
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(text, encoding="utf-8")
+        tmp.replace(path)
+        written.append(path)
+    return written + save_figures(figures(c), out_dir)

@@ -1,0 +1,264 @@
+"""``quadswarm compare``: the tune runs of a finished sweep, configuration against
+configuration, over their seeds.
+
+:func:`read_curves` reads each finished run's best-so-far cost against the
+evaluations spent (through the results layer); :func:`compare_curves`, a pure
+function, turns them into a :class:`Comparison`: per configuration (the
+sweep's overrides without the seed) the final best cost's median, quartiles,
+minimum and maximum over seeds; the evaluations each run needed to come
+within ``tolerance`` (1 %) of the best cost any run reached; the two-sided
+Mann-Whitney U p-value of its final costs against the baseline
+configuration's; and the median and quartile curves for the convergence
+figure. Writing (Markdown, CSV, PNG) is :mod:`quadswarm_cli.report.compare`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quadswarm_cli.errors import ConfigError, ResultFileError
+
+#: "within 1 % of the best cost any run reached"
+TOLERANCE = 0.01
+
+
+@dataclass(frozen=True)
+class RunCurve:
+    """One run: its configuration (overrides without the seed, as JSON), seed, and the
+    best cost so far ``best_cost (K,)`` after ``evaluations (K,)`` cost evaluations
+    (one entry per generation)."""
+
+    configuration: str
+    seed: int | None
+    evaluations: np.ndarray
+    best_cost: np.ndarray
+
+    @property
+    def final(self) -> float:
+        return float(self.best_cost[-1])
+
+
+@dataclass(frozen=True)
+class Quartiles:
+    """Median, first and third quartile (numpy's linear interpolation), min and max."""
+
+    median: float
+    q1: float
+    q3: float
+    minimum: float
+    maximum: float
+
+    @property
+    def iqr(self) -> float:
+        return self.q3 - self.q1
+
+    @classmethod
+    def of(cls, values: np.ndarray) -> Quartiles:
+        v = np.asarray(values, dtype=float)
+        q1, med, q3 = np.percentile(v, [25, 50, 75])
+        return cls(float(med), float(q1), float(q3), float(v.min()), float(v.max()))
+
+
+@dataclass(frozen=True)
+class ConfigurationStats:
+    """One configuration over its seeds.
+
+    ``final (S,)`` the runs' final best costs; ``stats`` their :class:`Quartiles`;
+    ``to_target (S,)`` the evaluations each run needed to reach the comparison's
+    target (``inf``: never); ``p_value`` the two-sided Mann-Whitney U p-value of
+    ``final`` against the baseline's (``None`` for the baseline itself);
+    ``grid (G,)`` evaluations and ``curve (3, G)`` the first quartile, median and
+    third quartile of the runs' best-so-far costs on it.
+    """
+
+    label: str
+    overrides: dict[str, Any]
+    seeds: tuple[int | None, ...]
+    final: np.ndarray
+    stats: Quartiles
+    to_target: np.ndarray
+    p_value: float | None
+    grid: np.ndarray
+    curve: np.ndarray
+
+    @property
+    def reached(self) -> int:
+        """Seeds that came within the tolerance of the best cost."""
+        return int(np.isfinite(self.to_target).sum())
+
+    @property
+    def to_target_median(self) -> float:
+        """Median evaluations to the target over seeds (``inf`` when half or more never
+        reached it)."""
+        return float(np.median(self.to_target))
+
+    def as_dict(self) -> dict[str, Any]:
+        s = self.stats
+        return {"configuration": self.label, "overrides": self.overrides,
+                "seeds": list(self.seeds), "final_median": s.median, "final_q1": s.q1,
+                "final_q3": s.q3, "final_iqr": s.iqr, "final_min": s.minimum,
+                "final_max": s.maximum, "evals_to_1pct_median": _finite(self.to_target_median),
+                "reached_1pct": self.reached, "p_value": self.p_value,
+                "final": self.final.tolist()}
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Every configuration of a sweep against the ``baseline``; ``best_cost`` is the
+    best final cost any run reached and ``target = best_cost + tolerance |best_cost|``."""
+
+    source: str
+    baseline: str
+    best_cost: float
+    tolerance: float
+    configurations: list[ConfigurationStats] = field(default_factory=list)
+
+    @property
+    def target(self) -> float:
+        return self.best_cost + self.tolerance * abs(self.best_cost)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"source": self.source, "baseline": self.baseline, "best_cost": self.best_cost,
+                "tolerance": self.tolerance, "target": self.target,
+                "configurations": [c.as_dict() for c in self.configurations]}
+
+
+def _finite(v: float) -> float | None:
+    return v if math.isfinite(v) else None
+
+
+def evaluations_to(evaluations: np.ndarray, best_cost: np.ndarray, target: float) -> float:
+    """The evaluations after which ``best_cost <= target`` first holds (``inf``: never)."""
+    hit = np.flatnonzero(np.asarray(best_cost) <= target)
+    return float(evaluations[hit[0]]) if hit.size else math.inf
+
+
+def band(curves: list[RunCurve]) -> tuple[np.ndarray, np.ndarray]:
+    """``(grid (G,), (3, G))``: the quartiles of the runs' best-so-far costs on the union
+    of their evaluation counts, each run's cost held from one generation to the next
+    (NaN before its first generation)."""
+    grid = np.unique(np.concatenate([c.evaluations for c in curves]))
+    held = np.full((len(curves), grid.size), np.nan)
+    for i, c in enumerate(curves):
+        j = np.searchsorted(c.evaluations, grid, side="right") - 1
+        held[i] = np.where(j >= 0, c.best_cost[np.maximum(j, 0)], np.nan)
+    return grid, np.nanpercentile(held, [25, 50, 75], axis=0)
+
+
+def _label(configuration: str) -> str:
+    from quadswarm_cli.sweep.spec import overrides_label
+
+    return overrides_label(json.loads(configuration))
+
+
+def pick_baseline(labels: list[str], overrides: list[dict[str, Any]],
+                  name: str | None) -> int:
+    """The baseline's index: ``name`` is a configuration's label (``optimizer=pso``) or
+    the one value that tells it apart (``pso``); default the first configuration."""
+    if name is None:
+        return 0
+    if name in labels:
+        return labels.index(name)
+    hits = [i for i, o in enumerate(overrides) if name in {str(v) for v in o.values()}]
+    if len(hits) == 1:
+        return hits[0]
+    raise ConfigError(f"--baseline {name!r} names {'no' if not hits else 'more than one'} "
+                      f"configuration; one of: {', '.join(labels)}", path="--baseline")
+
+
+def compare_curves(curves: list[RunCurve], baseline: str | None = None,
+                   tolerance: float = TOLERANCE, source: str = "") -> Comparison:
+    """The statistics of :mod:`this module <quadswarm_cli.runners.compare>` from run
+    curves (configurations in their first appearance's order)."""
+    from scipy.stats import mannwhitneyu
+
+    if not curves:
+        raise ResultFileError(f"{source}: no finished tune runs to compare")
+    groups: dict[str, list[RunCurve]] = {}
+    for c in curves:
+        groups.setdefault(c.configuration, []).append(c)
+    keys = list(groups)
+    labels = [_label(k) for k in keys]
+    overrides = [json.loads(k) for k in keys]
+    base = pick_baseline(labels, overrides, baseline)
+    best = min(c.final for c in curves)
+    target = best + tolerance * abs(best)
+    base_final = np.array([c.final for c in groups[keys[base]]])
+    out = []
+    for i, key in enumerate(keys):
+        runs = groups[key]
+        final = np.array([c.final for c in runs])
+        p = None if i == base else float(
+            mannwhitneyu(final, base_final, alternative="two-sided").pvalue)
+        grid, curve = band(runs)
+        out.append(ConfigurationStats(
+            label=labels[i], overrides=overrides[i], seeds=tuple(c.seed for c in runs),
+            final=final, stats=Quartiles.of(final),
+            to_target=np.array([evaluations_to(c.evaluations, c.best_cost, target)
+                                for c in runs]),
+            p_value=p, grid=grid, curve=curve))
+    return Comparison(source=source, baseline=labels[base], best_cost=best,
+                      tolerance=tolerance, configurations=out)
+
+
+def run_curve(path: Path, configuration: str, seed: int | None) -> RunCurve:
+    """A finished tune file's best-so-far curve: generation ``k`` has spent
+    ``first + k later`` evaluations (the optimizer's generation sizes under the
+    file's own config)."""
+    from quadswarm_cli.api import load_config
+    from quadswarm_cli.results import TuneResult, open_result
+    from quadswarm_cli.tuning.optimizers import OPTIMIZERS
+
+    rec = open_result(path, ("tune",))
+    assert isinstance(rec, TuneResult)
+    cfg = load_config(rec.config)
+    first, later = OPTIMIZERS[cfg.optimizer].sizes(cfg.optimizer_settings, cfg.problem())
+    k = np.arange(rec.history.generations)
+    evaluations = first + k * later
+    if int(evaluations[-1]) != rec.evaluations:
+        raise ResultFileError(f"{path}: {rec.evaluations} evaluations recorded but its "
+                              f"history of {k.size} generations spends {evaluations[-1]}")
+    return RunCurve(configuration, seed, evaluations, np.asarray(rec.history.best_cost))
+
+
+def sweep_dir_of(arg: str | Path) -> Path:
+    """A sweep directory (it has ``runs.csv``) as it is; a sweep file (or a shipped sweep's
+    name) as its default directory ``results/sweeps/<name>``."""
+    from quadswarm_cli.sweep.index import INDEX_NAME
+
+    p = Path(arg)
+    if p.is_dir():
+        if not (p / INDEX_NAME).is_file():
+            raise ResultFileError(f"{p}: no {INDEX_NAME} here (not a sweep directory)")
+        return p
+    from quadswarm_cli.config.shipped import resolve
+    from quadswarm_cli.runners.sweep import default_sweep_dir
+    from quadswarm_cli.sweep.spec import load_sweep
+
+    target = default_sweep_dir(load_sweep(resolve(arg)))
+    if not (target / INDEX_NAME).is_file():
+        raise ResultFileError(f"{target}: no {INDEX_NAME} (run the sweep first: "
+                              f"quadswarm sweep {arg})")
+    return target
+
+
+def read_curves(sweep_dir: Path) -> list[RunCurve]:
+    """The curves of the runs ``runs.csv`` lists as done, in its order."""
+    from quadswarm_cli.sweep import files
+    from quadswarm_cli.sweep.index import INDEX_NAME, read_index
+
+    return [run_curve(files.final_path(sweep_dir, row.hash), row.overrides, row.seed)
+            for row in read_index(sweep_dir / INDEX_NAME) if row.status == "done"]
+
+
+def compare(dir_or_sweep: str | Path, baseline: str | None = None,
+            tolerance: float = TOLERANCE) -> Comparison:
+    """:func:`compare_curves` of a finished sweep (its directory or its sweep file)."""
+    sweep_dir = sweep_dir_of(dir_or_sweep)
+    return compare_curves(read_curves(sweep_dir), baseline, tolerance, source=str(sweep_dir))
