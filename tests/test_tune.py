@@ -4,6 +4,7 @@ comparison, the other optimizers' layout, tables."""
 from __future__ import annotations
 
 import csv
+import json
 import os
 import signal
 import subprocess
@@ -235,3 +236,23 @@ def test_shipped_tune_configs_validate():
         cfg = load(root / name)
         data = yaml.safe_load((root / name).read_text())
         assert cfg.pso.particles == data["pso"]["particles"]
+
+
+@pytest.mark.parametrize("optimizer", sorted(OPTIMIZERS))
+def test_every_optimizer_tunes_pso_quick_to_a_settled_winner(runner, tmp_path, optimizer):
+    # pso_quick's budget is 80 evaluations of 4 s flights. Asserted: the winner did not
+    # diverge and settles on all four channels, and the file names the eight gains. Why
+    # this holds: inside the Table 2.2/2.3 bounds most gain sets stabilise, so even the
+    # best of 80 uniform draws settles (measured: J = 6.90 pso, 7.57 de, 7.80 cma,
+    # 7.89 random with seed 1); a method that broke the bounds or lost its best would not.
+    out = tmp_path / "q.h5"
+    r = invoke(runner, "tune", "pso_quick", "--set", f"optimizer={optimizer}", "--out", out,
+               "--json")
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    assert doc["optimizer"] == optimizer and doc["evaluations"] == 80
+    assert not doc["best_cost"]["diverged"]
+    assert all(doc["best_cost"]["settled"].values()), doc["best_cost"]["settled"]
+    assert list(doc["best_gains"]) == ["k_z", "k_phi", "k_theta", "k_psi",
+                                       "c_z", "c_phi", "c_theta", "c_psi"]
+    assert doc["best_cost"]["total"] < 8.0
