@@ -67,8 +67,8 @@ def test_evaluations_to_one_percent_of_the_best_cost_any_run_reached():
     a, b = c.configurations
     # B seed 0 reached 8.05 <= 8.08 after 30 evaluations; no other run came within 1 %
     np.testing.assert_array_equal(b.to_target, [30.0, math.inf, math.inf])
-    assert b.reached == 1 and b.to_target_median == math.inf
-    assert a.reached == 0
+    assert b.reached == 1 and b.to_target_median == math.inf and b.to_target_min == 30
+    assert a.reached == 0 and a.to_target_min == math.inf
     assert evaluations_to(np.array([10.0, 20.0, 30.0]), np.array([5.0, 1.0, 1.0]), 1.01) == 20
     assert evaluations_to(np.array([10.0]), np.array([5.0]), 1.0) == math.inf
     # a target reached at the first generation counts its evaluations

@@ -25,8 +25,8 @@ if TYPE_CHECKING:
     from quadswarm_cli.runners.compare import Comparison
 
 CSV_COLUMNS = ("configuration", "overrides", "n_seeds", "final_median", "final_q1", "final_q3",
-               "final_iqr", "final_min", "final_max", "evals_to_1pct_median", "reached_1pct",
-               "p_value")
+               "final_iqr", "final_min", "final_max", "evals_to_1pct_median",
+               "evals_to_1pct_min", "reached_1pct", "p_value")
 
 
 def _g(v: float | None, digits: int = 4) -> str:
@@ -38,21 +38,23 @@ def _g(v: float | None, digits: int = 4) -> str:
 def table(c: Comparison) -> tuple[list[str], list[list[str]]]:
     """The people's table: header and rows of rounded cells."""
     pct = f"{c.tolerance * 100:g} %"
-    header = ["configuration", "n", "median J", "IQR", "min", "max", f"evaluations to {pct}",
-              "reached", "p vs baseline"]
+    header = ["configuration", "n", "median J", "IQR", "min", "max",
+              f"evaluations to {pct}: median", "fastest", "reached", "p vs baseline"]
     rows = []
     for s in c.configurations:
         q = s.stats
         p = "baseline" if s.p_value is None else f"{s.p_value:.2g}"
         rows.append([s.label, str(len(s.seeds)), _g(q.median), _g(q.iqr, 2), _g(q.minimum),
-                     _g(q.maximum), _g(s.to_target_median), f"{s.reached}/{len(s.seeds)}", p])
+                     _g(q.maximum), _g(s.to_target_median), _g(s.to_target_min),
+                     f"{s.reached}/{len(s.seeds)}", p])
     return header, rows
 
 
 def caption(c: Comparison) -> str:
     return (f"Final best cost J over seeds; evaluations to come within {c.tolerance * 100:g} % "
             f"of the best J any run reached ({c.best_cost:.6g}, so J <= {c.target:.6g}): "
-            f"median over seeds ('-': half or more never did) and how many did; p: two-sided "
+            f"median over seeds ('-': half or more never did), the fastest seed's, and how many "
+            f"did; p: two-sided "
             f"Mann-Whitney U of the final costs against the baseline {c.baseline}.")
 
 
@@ -76,7 +78,7 @@ def to_csv(c: Comparison) -> str:
         q = s.stats
         w.writerow([s.label, json.dumps(s.overrides, separators=(",", ":")), len(s.seeds),
                     *(_cell(v) for v in (q.median, q.q1, q.q3, q.iqr, q.minimum, q.maximum,
-                                         s.to_target_median)),
+                                         s.to_target_median, s.to_target_min)),
                     s.reached, _cell(s.p_value)])
     return buf.getvalue()
 

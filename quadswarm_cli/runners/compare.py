@@ -98,13 +98,19 @@ class ConfigurationStats:
         reached it)."""
         return float(np.median(self.to_target))
 
+    @property
+    def to_target_min(self) -> float:
+        """The fastest seed's evaluations to the target (``inf``: no seed reached it)."""
+        return float(np.min(self.to_target))
+
     def as_dict(self) -> dict[str, Any]:
         s = self.stats
         return {"configuration": self.label, "overrides": self.overrides,
                 "seeds": list(self.seeds), "final_median": s.median, "final_q1": s.q1,
                 "final_q3": s.q3, "final_iqr": s.iqr, "final_min": s.minimum,
                 "final_max": s.maximum, "evals_to_1pct_median": _finite(self.to_target_median),
-                "reached_1pct": self.reached, "p_value": self.p_value,
+                "evals_to_1pct_min": _finite(self.to_target_min), "reached_1pct": self.reached,
+                "p_value": self.p_value,
                 "final": self.final.tolist()}
 
 
