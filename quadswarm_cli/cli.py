@@ -207,7 +207,7 @@ def tune(
     quiet: QuietOpt = False,
     json_: JsonOpt = False,
 ) -> None:
-    """Tune the SMC gains by PSO (or the DE baseline); checkpointed, resumable.
+    """Tune the SMC gains by PSO (or DE, CMA-ES, random search); checkpointed, resumable.
 
     Example: quadswarm tune pso_quick --out quick.h5   (a few seconds);
     quadswarm tune configs/pso_30x100.yaml  (the thesis's final setup, ~20 s)
@@ -219,7 +219,9 @@ def tune(
 
     cfg = _load(config, set_, "tune")
     path = _output_path(config, cfg, out)
-    label = f"{cfg.optimizer} {cfg.pso.particles}x{cfg.pso.steps}"
+    from quadswarm_cli.runners.tune import run_label
+
+    label = run_label(cfg)
     try:
         with output_guard(path), StepProgress(label, quiet) as progress:
             result = api.tune(cfg, checkpoint=partial_path(path), resume=resume, fresh=fresh,
@@ -298,6 +300,52 @@ def tables(
             t.add_row(*display_row(r), style="dim" if r.source == "thesis" else None)
         con.print(t)
     con.print(f"wrote {len(written)} table(s) as Markdown and CSV under {target}")
+
+
+@app.command()
+@reports_errors
+def compare(
+    dir_or_sweep: Annotated[str, typer.Argument(
+        metavar="DIR_OR_SWEEP",
+        help="A finished sweep's directory, or its sweep file (sweeps/optimizers).")],
+    baseline: Annotated[str | None, typer.Option(
+        help="The configuration the others are tested against: its label "
+             "(optimizer=pso) or its value (pso); default the first.")] = None,
+    out_dir: Annotated[Path | None, typer.Option(
+        help="Where Markdown/CSV/PNG go (default: the sweep directory's compare/).")] = None,
+    quiet: QuietOpt = False,
+    json_: JsonOpt = False,
+) -> None:
+    """Compare the configurations of a finished tune sweep over their seeds.
+
+    Final cost median, IQR, min, max; evaluations to 1 % of the best cost any run
+    reached; Mann-Whitney U p-value against the baseline; convergence and box plots.
+
+    Example: quadswarm sweep sweeps/optimizers, then
+    quadswarm compare sweeps/optimizers --baseline pso
+    """
+    from rich.table import Table
+
+    from quadswarm_cli.report.compare import caption, table, write_comparison
+    from quadswarm_cli.runners.compare import compare as run_compare
+
+    result = run_compare(dir_or_sweep, baseline)
+    target = out_dir or Path(result.source) / "compare"
+    written = write_comparison(result, target)
+    if json_:
+        emit({"kind": "compare", **result.as_dict(), "out_dir": target,
+              "written": [str(p) for p in written]})
+        return
+    con = console(quiet)
+    header, rows = table(result)
+    t = Table(title=f"{result.source}: final best cost over seeds (baseline {result.baseline})")
+    for h in header:
+        t.add_column(h, justify="left" if h == "configuration" else "right")
+    for r in rows:
+        t.add_row(*r)
+    con.print(t)
+    con.print(caption(result), highlight=False)
+    con.print(f"wrote {', '.join(p.name for p in written)} under {target}")
 
 
 @app.command()

@@ -107,6 +107,10 @@ def test_every_reproduction_command_names_a_valid_config_or_an_earlier_result():
             written.add(out)
         elif cmd == "plot":
             assert args[2] in written, f"{args[2]} is not written by an earlier command"
+        elif cmd == "sweep":
+            from quadswarm_cli.sweep.spec import load_sweep
+
+            assert load_sweep(ROOT / args[2]).runs  # raises on a bad sweep or run
         else:
             raise AssertionError(f"unexpected command in reproduction.md: {args}")
 

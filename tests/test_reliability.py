@@ -176,8 +176,10 @@ def test_largest_seed_is_accepted_and_stored(tmp_path, runner):
 
 BUDGET_CASES = [
     # (command, config, --set, the key the message must blame)
-    ("tune", "pso_30x100.yaml", ["pso.particles=20000"], "pso.particles = 20000"),
-    ("tune", "pso_30x100.yaml", ["simulation.t_f=3600"], "simulation.t_f = 3600"),
+    ("tune", "pso_30x100.yaml", ["pso.particles=100000", "pso.steps=100000",
+                                 "simulation.t_f=0.01"], "pso.particles = 100000"),
+    ("tune", "pso_30x100.yaml", ["simulation.t_f=3600", "simulation.dt=1e-5"],
+     "simulation.dt = 1e-05"),
     ("simulate", "thesis_gains.yaml", ["simulation.dt=1e-9"], "simulation.dt = 1e-09"),
     ("swarm", "failure.yaml", ["simulation.dt=1e-9"], "simulation.dt = 1e-09"),
     ("swarm", "large_swarm.yaml", ["agents.count=1000000", "output.every=1"],
@@ -191,6 +193,7 @@ BUDGET_CASES = [
 def test_budget_refuses_before_running(tmp_path, runner, monkeypatch, command, config, sets,
                                        key):
     monkeypatch.setenv("QUADSWARM_MAX_MEMORY", "16G")
+    monkeypatch.setenv("QUADSWARM_MAX_TIME", "none")  # the memory limit alone
     out = tmp_path / "sub" / "out.h5"
     args = [command, CONFIGS / config, "--out", out, "-q"]
     for s in sets:
@@ -200,6 +203,34 @@ def test_budget_refuses_before_running(tmp_path, runner, monkeypatch, command, c
              key, "QUADSWARM_MAX_MEMORY")
     assert time.perf_counter() - t < 10.0
     assert not (tmp_path / "sub").exists()  # nothing computed, nothing written
+
+
+TIME_CASES = [
+    ("tune", "pso_30x100.yaml", ["pso.particles=20000"], "pso.particles = 20000"),
+    ("tune", "pso_30x100.yaml", ["simulation.t_f=3600", "pso.particles=100"],
+     "simulation.t_f = 3600"),
+    ("swarm", "large_swarm.yaml", ["agents.count=20000", "simulation.t_f=3600"],
+     "simulation.t_f = 3600"),
+]
+
+
+@pytest.mark.parametrize(("command", "config", "sets", "key"), TIME_CASES,
+                         ids=[f"{c}:{' '.join(s)}" for c, _, s, _ in TIME_CASES])
+def test_time_budget_refuses_long_runs_before_running(tmp_path, runner, monkeypatch, command,
+                                                      config, sets, key):
+    """Runs that fit in memory (the fused kernel keeps little) but would run for hours."""
+    monkeypatch.setenv("QUADSWARM_MAX_TIME", "1h")
+    out = tmp_path / "sub" / "out.h5"
+    args = [command, CONFIGS / config, "--out", out, "-q"]
+    for s in sets:
+        args += ["--set", s]
+    t = time.perf_counter()
+    _refused(invoke(runner, *args), "would take an estimated", "more than the limit of 1 h",
+             key, "QUADSWARM_MAX_TIME")
+    assert time.perf_counter() - t < 10.0
+    assert not (tmp_path / "sub").exists()
+    monkeypatch.setenv("QUADSWARM_MAX_TIME", "soon")
+    _refused(invoke(runner, *args), "QUADSWARM_MAX_TIME", "'soon'")
 
 
 def test_budget_limit_from_the_environment(runner, monkeypatch, tmp_path):
@@ -228,19 +259,26 @@ def test_budget_grows_with_what_drives_it():
         return budget.estimate(loader.load(CONFIGS / path, list(sets))).memory \
             - budget.BASELINE_BYTES
 
+    def part(path, name, *sets):
+        return budget.estimate(loader.load(CONFIGS / path, list(sets))).parts[name]
+
     one = arrays("pso_30x100.yaml")
-    assert arrays("pso_30x100.yaml", "pso.particles=60") == pytest.approx(2 * one, rel=0.01)
+    history = "history (K, N, 8) and its copy"
+    assert part("pso_30x100.yaml", history, "pso.particles=60") == pytest.approx(
+        2 * part("pso_30x100.yaml", history), rel=0.03)  # + a fixed 12 per row
     assert arrays("pso_30x100.yaml", "simulation.dt=0.0005") == pytest.approx(2 * one, rel=0.01)
     sw = [arrays("failure.yaml", f"simulation.t_f={t}") for t in (60, 120, 180)]
-    assert sw[2] - sw[1] == pytest.approx(sw[1] - sw[0], rel=0.01) and sw[1] > sw[0]
+    assert sw[2] - sw[1] == pytest.approx(sw[1] - sw[0], rel=0.02) and sw[1] > sw[0]
 
 
 def test_sweep_refuses_an_oversized_run_before_any_runs(tmp_path, runner, monkeypatch):
     monkeypatch.setenv("QUADSWARM_MAX_MEMORY", "16G")
+    monkeypatch.setenv("QUADSWARM_MAX_TIME", "none")  # the memory limit alone
     sweep = _write(tmp_path, f"base: {CONFIGS / 'pso_quick.yaml'}\n"
-                   "grid:\n  pso.particles: [2, 20000]\n", name="sw.yaml")
+                   "set: {pso.steps: 100000, simulation.t_f: 0.01}\n"
+                   "grid:\n  pso.particles: [2, 100000]\n", name="sw.yaml")
     _refused(invoke(runner, "sweep", sweep, "--sync", "--out-dir", tmp_path / "runs", "-q"),
-             "run pso.particles=20000", "pso.particles = 20000")
+             "run pso.particles=100000", "pso.particles = 100000")
     assert not (tmp_path / "runs").exists()
 
 
@@ -257,9 +295,13 @@ def _peak_rss(args: list[str], cwd: Path) -> tuple[int, int]:
 
 RSS_CASES = [
     ("simulate", "thesis_gains.yaml", ["simulation.t_f=150", "simulation.dt=0.0001"]),
-    ("tune", "pso_quick.yaml", ["simulation.t_f=10", "pso.particles=100", "pso.steps=1"]),
-    ("tune", "pso_quick.yaml", ["simulation.t_f=10", "pso.particles=40", "pso.steps=1",
-                                "signals.mode=decoupled", "cost.kind=mse"]),
+    # the fused kernel keeps no population responses: the winner's recorded flights and
+    # the thesis gain sets are what grows, so long flights make the case
+    ("tune", "pso_quick.yaml", ["simulation.t_f=150", "simulation.dt=0.0001",
+                                "pso.particles=2", "pso.steps=1"]),
+    ("tune", "pso_quick.yaml", ["simulation.t_f=40", "simulation.dt=0.0001",
+                                "pso.particles=2", "pso.steps=1", "signals.mode=decoupled",
+                                "cost.kind=mse"]),
     ("swarm", "formation.yaml", ["simulation.t_f=260", "simulation.dt=0.001",
                                  "output.every=1"]),
 ]

@@ -92,12 +92,22 @@ def _sets(mode: str) -> tuple[int, int]:
 
 
 def evaluation_bytes(n: float, samples: float, mode: str, cost_kind: str,
-                     responses: bool = False) -> dict[str, float]:
-    """Peak bytes of one :func:`~quadswarm_cli.tuning.cost.evaluate` of ``n`` gain sets."""
+                     responses: bool = False, fused: bool = False) -> dict[str, float]:
+    """Peak bytes of one :func:`~quadswarm_cli.tuning.cost.evaluate` of ``n`` gain sets;
+    ``fused``: the numba engine without responses, whose kernel accumulates the metrics
+    as it flies and keeps one ``(T, 4)`` buffer per vehicle in flight (one per thread)."""
     step_sets, sine_sets = _sets(mode)
     tests = 1 if cost_kind == "mse" and not responses else 2
     groups = step_sets if tests == 1 else step_sets + sine_sets
     flights = groups * n
+    if fused and not responses:
+        threads = os.cpu_count() or 1
+        return {
+            "fused kernel buffers (T, 4) per thread": 4 * threads * samples * 4 * _F8,
+            "reference tables (G, T, 4, 3)": (step_sets + sine_sets + groups) * samples * 12
+            * _F8,
+            "per-flight statistics": 64 * flights * _F8,
+        }
     return {
         "flight responses y, u (B, T, 4)": 2 * flights * samples * 4 * _F8,
         "reference tables (G, T, 4, 3)": (step_sets + sine_sets + groups) * samples * 12 * _F8,
@@ -129,20 +139,24 @@ def estimate_simulate(cfg: Any) -> Estimate:
 
 def estimate_tune(cfg: Any) -> Estimate:
     """``kind: tune``: the largest batch flown at once, plus the history (twice)."""
-    samples = steps_of(cfg.simulation.t_f, cfg.simulation.dt) + 1
-    n, kf = cfg.pso.particles, cfg.pso.steps
-    if cfg.optimizer == "de":
-        from quadswarm_cli.runners.tune import de_budget
+    from quadswarm_cli.tuning.optimizers import OPTIMIZERS
 
-        pop, generations = de_budget(n, kf)
-        batch, rows, per_row, evaluations = pop, generations + 1, pop, pop * (generations + 1)
-    else:
-        batch, rows, per_row, evaluations = 2 * n, kf + 1, n, 2 * n + n * kf
-    parts = evaluation_bytes(batch, samples, cfg.signals.mode, cfg.cost.kind)
-    # positions (8) + costs (1) per particle, gbest (8) + cost + weights (3) per row; x 2
+    samples = steps_of(cfg.simulation.t_f, cfg.simulation.dt) + 1
+    first, later = OPTIMIZERS[cfg.optimizer].sizes(cfg.optimizer_settings, cfg.problem())
+    evaluations = cfg.evaluations
+    rows = (evaluations - first) // later + 1
+    batch, per_row = max(first, later), max(first, later)
+    fused = cfg.simulation.engine == "numba"
+    parts = evaluation_bytes(batch, samples, cfg.signals.mode, cfg.cost.kind, fused=fused)
+    if fused:  # the winner is flown once more with its responses recorded
+        parts |= {f"winner: {k}": v for k, v in evaluation_bytes(
+            1, samples, cfg.signals.mode, cfg.cost.kind, responses=True).items()}
+    # positions (8) + costs (1) per member, best (8) + cost + weights (3) per row; x 2
     parts["history (K, N, 8) and its copy"] = 2 * rows * (per_row * 9 + 12) * _F8
     flights = _flights_per_set(cfg, False)
-    drivers = [("pso.particles", n), ("pso.steps", kf), *_flight_drivers(cfg),
+    sizes = [(f"{cfg.optimizer}.{k}", v) for k, v in cfg.optimizer_settings.model_dump().items()
+             if isinstance(v, int) and not isinstance(v, bool)]
+    drivers = [("budget.evaluations", evaluations), *sizes, *_flight_drivers(cfg),
                ("optimizer", cfg.optimizer)]
     return _done("tune", parts, {"flight_steps": evaluations * flights * samples,
                                  "recorded_samples": rows * per_row}, drivers)
@@ -258,9 +272,43 @@ def human(n: float) -> str:
     return f"{n:.0f} B"
 
 
+#: environment variable: the longest run allowed, seconds (or 2h, 30min, none)
+TIME_ENV_VAR = "QUADSWARM_MAX_TIME"
+#: default longest run, s: six hours at the rates below
+DEFAULT_MAX_TIME = 6 * 3600.0
+#: work done per second on this machine class (measured, `make bench`, 2 cores): flight
+#: vehicle-steps (RK4, dt = 1 ms) and swarm agent-pair steps
+FLIGHT_STEPS_PER_S = 1.0e7
+PAIR_STEPS_PER_S = 2.0e8
+_TIME_UNITS = {"": 1.0, "s": 1.0, "min": 60.0, "m": 60.0, "h": 3600.0, "d": 86400.0}
+
+
+def seconds_of(est: Estimate) -> float:
+    """A run's estimated compute time here, s (from its work counts)."""
+    return (est.work.get("flight_steps", 0.0) / FLIGHT_STEPS_PER_S
+            + est.work.get("pair_steps", 0.0) / PAIR_STEPS_PER_S)
+
+
+def time_limit() -> tuple[float | None, str]:
+    """``(seconds or None, where it came from)``: ``$QUADSWARM_MAX_TIME`` (``6h``,
+    ``90min``, ``3600``, ``none``), else :data:`DEFAULT_MAX_TIME`."""
+    text = os.environ.get(TIME_ENV_VAR)
+    if text is None:
+        return DEFAULT_MAX_TIME, "the default"
+    t = text.strip().lower()
+    if t in ("0", "none", "off", "unlimited"):
+        return None, f"${TIME_ENV_VAR}"
+    m = re.fullmatch(r"([0-9]*\.?[0-9]+(?:e[0-9]+)?)\s*([a-z]*)", t)
+    if not m or m.group(2) not in _TIME_UNITS or float(m.group(1)) <= 0:
+        raise BudgetError(f"${TIME_ENV_VAR} = {text!r:.60}: expected a duration such as "
+                          "6h, 90min or 3600 (seconds), or 'none'")
+    return float(m.group(1)) * _TIME_UNITS[m.group(2)], f"${TIME_ENV_VAR}"
+
+
 def check(cfg: Any, limit: float | str | None = None,
           source: str | None = None) -> Estimate | None:
-    """Refuse (:class:`BudgetError`, exit 2) a run whose memory estimate exceeds the limit.
+    """Refuse (:class:`BudgetError`, exit 2) a run whose memory estimate exceeds the
+    memory limit, or whose work would take longer than the time limit.
 
     Returns the estimate when the run fits (or there is no limit); None for a kind
     without an estimator.
@@ -268,11 +316,20 @@ def check(cfg: Any, limit: float | str | None = None,
     if getattr(cfg, "kind", None) not in ESTIMATORS:
         return None
     est = estimate(cfg)
+    where = f"{source}: " if source else ""
+    max_time, time_origin = time_limit()
+    seconds = seconds_of(est)
+    if max_time is not None and seconds > max_time:
+        raise BudgetError(
+            f"{where}this {est.kind} run would take an estimated {seconds / 3600:.3g} h here "
+            f"({', '.join(f'{k} {v:.3g}' for k, v in est.work.items() if v)}), more than "
+            f"the limit of {max_time / 3600:.3g} h ({time_origin}); driven by "
+            f"{', '.join(f'{k} = {v}' for k, v in est.drivers)}. Reduce those keys, or raise "
+            f"the limit (e.g. {TIME_ENV_VAR}=24h; 'none' removes it).")
     allowed, origin = memory_limit(limit)
     if allowed is None or est.memory <= allowed:
         return est
     biggest = sorted(est.parts.items(), key=lambda kv: -kv[1])[:2]
-    where = f"{source}: " if source else ""
     raise BudgetError(
         f"{where}this {est.kind} run needs an estimated {human(est.memory)} of memory, more "
         f"than the limit of {human(allowed)} ({origin}); driven by {blame(cfg, est)}; "

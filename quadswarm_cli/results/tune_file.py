@@ -8,12 +8,14 @@ Layout: root attributes (besides the common ones) ``seed``, ``optimizer``,
   the initial population), ``particle (N)``, ``weight`` = W, P, G;
   ``positions (step, particle, gain)``, ``costs (step, particle)``,
   ``best (step, gain)``, ``best_cost (step)`` and, for PSO, ``weights (step, weight)``;
+  one layout for every optimizer (``particle`` = the members of a generation);
 * ``/best`` (finished runs): ``gains (gain)``, ``cost``, ``response/{step,sine}``;
 * ``/thesis`` (when the setup matches a thesis table; attribute ``table``):
   coordinate ``thesis_run``; ``gains (thesis_run, gain)``, ``cost``,
   ``particles``, ``steps``, ``hours (thesis_run)``;
 * ``/checkpoint`` (partial files only): the optimizer's state arrays (axes
-  named ``<array>_axis<i>``) and the attribute ``rng_state`` (JSON).
+  named ``<array>_axis<i>``) and the attributes ``rng_state`` and ``state`` (the
+  rest of the optimizer's state), both JSON.
 
 A partial file has the history so far plus ``/checkpoint`` and no ``/best``.
 """
@@ -88,6 +90,7 @@ def write(f: h5py.File, r: TuneResult) -> None:
                 schema.index(c, dim, size, f"axis of {name}")
             schema.variable(c, name, arr, dims, "1", "optimizer state")
         c.attrs["rng_state"] = json.dumps(r.rng_state)
+        c.attrs["state"] = json.dumps(r.checkpoint_meta)
 
 
 def _write_thesis(f: h5py.File, t: ThesisComparison) -> None:
@@ -116,15 +119,16 @@ def read(f: h5py.File, base: dict) -> TuneResult:
         t = f["thesis"]
         thesis = ThesisComparison(str(t.attrs["table"]), t["gains"][...], t["cost"][...],
                                   t["particles"][...], t["steps"][...], t["hours"][...])
-    checkpoint, rng_state = {}, None
+    checkpoint, rng_state, meta = {}, None, {}
     if "checkpoint" in f:
         c = f["checkpoint"]
         checkpoint = {k: c[k][...] for k in c if not c[k].is_scale}
         try:
             rng_state = json.loads(c.attrs["rng_state"])
+            meta = json.loads(c.attrs["state"]) if "state" in c.attrs else {}
         except (KeyError, ValueError) as exc:
-            raise ValueError(f"/checkpoint attribute rng_state is missing or not JSON "
-                             f"({exc})") from None
+            raise ValueError(f"/checkpoint attribute rng_state or state is missing or not "
+                             f"JSON ({exc})") from None
     return TuneResult(
         **base, seed=int(a["seed"]), optimizer=str(a["optimizer"]), history=history,
         best_gains=best["gains"][...] if best is not None else None,
@@ -134,4 +138,5 @@ def read(f: h5py.File, base: dict) -> TuneResult:
         thesis=thesis, evaluations=int(a["evaluations"]), simulations=int(a["simulations"]),
         sessions=int(a["sessions"]), started=str(a["started"]),
         finished=str(a["finished"]) if "finished" in a else None,
-        partial=bool(a["partial"]), checkpoint=checkpoint, rng_state=rng_state)
+        partial=bool(a["partial"]), checkpoint=checkpoint, checkpoint_meta=meta,
+        rng_state=rng_state)
