@@ -266,7 +266,10 @@ def test_budget_grows_with_what_drives_it():
     history = "history (K, N, 8) and its copy"
     assert part("pso_30x100.yaml", history, "pso.particles=60") == pytest.approx(
         2 * part("pso_30x100.yaml", history), rel=0.03)  # + a fixed 12 per row
-    assert arrays("pso_30x100.yaml", "simulation.dt=0.0005") == pytest.approx(2 * one, rel=0.01)
+    responses = "winner: flight responses y, u (B, T, 4)"
+    assert part("pso_30x100.yaml", responses, "simulation.dt=0.0005") == pytest.approx(
+        2 * part("pso_30x100.yaml", responses), rel=1e-3)
+    assert arrays("pso_30x100.yaml", "simulation.dt=0.0005") > 1.9 * one
     sw = [arrays("failure.yaml", f"simulation.t_f={t}") for t in (60, 120, 180)]
     assert sw[2] - sw[1] == pytest.approx(sw[1] - sw[0], rel=0.02) and sw[1] > sw[0]
 
