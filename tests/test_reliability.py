@@ -513,7 +513,7 @@ def test_two_concurrent_writers_of_one_output(tmp_path):
 
     from tests.h5compare import assert_same, contents
 
-    sets = ["--set", "pso.steps=60", "--set", "simulation.t_f=2"]
+    sets = ["--set", "pso.particles=30", "--set", "pso.steps=100", "--set", "simulation.t_f=6"]
     args = [_quadswarm(), "tune", str(CONFIGS / "pso_quick.yaml"), *sets, "-q"]
     out = tmp_path / "c.h5"
     first = subprocess.Popen([*args, "--out", str(out)], stderr=subprocess.PIPE)
