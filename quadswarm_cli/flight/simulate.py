@@ -8,6 +8,8 @@ instant and held over the step (zero-order hold, as a flight computer does).
 
 from __future__ import annotations
 
+import math
+import os
 from dataclasses import dataclass
 from typing import Literal
 
@@ -17,6 +19,11 @@ import numpy as np
 from quadswarm_cli.flight import model
 from quadswarm_cli.flight.params import Vehicle
 
+# OpenMP threads that spin while they wait burn the cores other processes need:
+# on a shared machine short parallel regions (a swarm step) then run several
+# times slower than serial code. Waiting threads sleep unless the user says otherwise.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 Engine = Literal["numba", "numpy"]
 Integrator = Literal["rk4", "euler"]
 
@@ -24,7 +31,6 @@ _jit = numba.njit(cache=True, error_model="numpy", inline="always")
 _switching = _jit(model.switching)
 _smc_inputs = _jit(model.smc_inputs)
 _rotor_map = _jit(model.rotor_map)
-_derivative = _jit(model.derivative)
 _diverged = _jit(model.diverged)
 
 
@@ -39,9 +45,64 @@ def _rebind(fn, **names):
     return types.FunctionType(fn.__code__, g, fn.__name__, fn.__defaults__, fn.__closure__)
 
 
+#: Beyond this RK stage increment (rad) the stage's sin/cos are evaluated afresh.
+SHIFT_MAX = 0.1
+# Taylor coefficients of sin h (h^3 .. h^11) and cos h (h^2 .. h^12).
+_SIN_H = tuple((-1.0) ** j / math.factorial(2 * j + 1) for j in range(1, 6))
+_COS_H = tuple((-1.0) ** j / math.factorial(2 * j) for j in range(1, 7))
+
+
+@_jit
+def _shifted(s, c, h, angle):
+    """``(sin, cos)`` of ``angle = a + h`` from ``s = sin a``, ``c = cos a`` by angle addition.
+
+    ``sin h``, ``cos h`` by their series to ``h^11``/``h^12``: for ``|h| <= SHIFT_MAX``
+    the first neglected term is below 2e-23, so the result is as good as libm's (a
+    rounding or two); beyond, libm.
+    """
+    if abs(h) > SHIFT_MAX:
+        return np.sin(angle), np.cos(angle)
+    h2 = h * h
+    sh = h + h * h2 * (_SIN_H[0] + h2 * (_SIN_H[1] + h2 * (_SIN_H[2] + h2 * (
+        _SIN_H[3] + h2 * _SIN_H[4]))))
+    ch = 1.0 + h2 * (_COS_H[0] + h2 * (_COS_H[1] + h2 * (_COS_H[2] + h2 * (
+        _COS_H[3] + h2 * (_COS_H[4] + h2 * _COS_H[5])))))
+    return s * ch + c * sh, c * ch - s * sh
+
+
+@_jit
+def _stage_trig(trig, state, h, k):
+    """The kernel's :func:`~quadswarm_cli.flight.model.stage_trig`: sin/cos of the
+    three angles of an RK stage by angle addition from the base step (no libm call
+    while the increments ``h k`` stay small)."""
+    sphi, cphi = _shifted(trig[0], trig[1], h * k[0], state[0])
+    sth, cth = _shifted(trig[2], trig[3], h * k[1], state[1])
+    spsi, cpsi = _shifted(trig[4], trig[5], h * k[2], state[2])
+    return sphi, cphi, sth, cth, spsi, cpsi
+
+
+_angle_trig = _jit(model.angle_trig)
+_derivative = _jit(_rebind(model.derivative, angle_trig=_angle_trig))
 _smc_inputs = _jit(_rebind(model.smc_inputs, switching=_switching))
-_rk4_step = _jit(_rebind(model.rk4_step, derivative=_derivative))
-_euler_step = _jit(_rebind(model.euler_step, derivative=_derivative))
+_rk4_step = _jit(_rebind(model.rk4_step, derivative=_derivative, angle_trig=_angle_trig,
+                         stage_trig=_stage_trig))
+_euler_step = _jit(_rebind(model.euler_step, derivative=_derivative, angle_trig=_angle_trig))
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _advance(s, Ua, Wr, p, dt, use_rk4, work):
+    """The step both flight loops take: integrate ``s (12,)`` over ``dt`` with the
+    inputs ``Ua`` held; a state that diverges is restored and False is returned.
+    ``work (6, 12)`` is scratch."""
+    work[5] = s
+    if use_rk4:
+        _rk4_step(s, Ua, Wr, p, dt, work[0], work[1], work[2], work[3], work[4])
+    else:
+        _euler_step(s, Ua, Wr, p, dt, work[0])
+    if _diverged(s):
+        s[:] = work[5]
+        return False
+    return True
 
 
 @dataclass(frozen=True)
@@ -73,19 +134,61 @@ class FlightResult:
         return self.diverged_step >= 0
 
 
+@numba.njit(cache=True, error_model="numpy")
+def _flight_stats(ybuf, ref, ua_sum, abs_e, sq_e, rate_dt, dt, hold, rise_fraction, f_out, i_out):
+    """The statistics of one flight from its channel samples ``ybuf (T, 4)``.
+
+    ``abs_e``, ``sq_e``, ``ua_sum`` (4,) are the sums accumulated in flight; the
+    steady state and the rise need the whole response and are found here, in
+    the order and with the operations of :mod:`quadswarm_cli.tuning.cost`
+    (``steady_state``, ``rise_time``), so the numbers are the same to the bit.
+    """
+    T = ybuf.shape[0]
+    for c in range(4):
+        last_fast = -1
+        for k in range(T - 1):
+            if abs(ybuf[k + 1, c] - ybuf[k, c]) >= rate_dt:
+                last_fast = k
+        k_ss = last_fast + 1
+        settled = (T - 1 - k_ss) * dt >= hold
+        if settled:
+            tail = ybuf[T - 1, c]
+            for k in range(T - 2, k_ss - 1, -1):
+                tail += ybuf[k, c]
+            y_ss = tail / (T - k_ss)
+        else:
+            y_ss = ybuf[T - 1, c]
+        direction = 1.0 if y_ss >= 0 else -1.0
+        level = rise_fraction * abs(y_ss)
+        k_rise = -1
+        for k in range(T):
+            if ybuf[k, c] * direction >= level:
+                k_rise = k
+                break
+        f_out[0, c] = abs_e[c]
+        f_out[1, c] = sq_e[c]
+        f_out[2, c] = ua_sum[c]
+        f_out[3, c] = y_ss
+        f_out[4, c] = ref[T - 1, c, 0]
+        i_out[0, c] = k_ss
+        i_out[1, c] = 1 if settled else 0
+        i_out[2, c] = k_rise
+
+
 @numba.njit(parallel=True, cache=True, error_model="numpy")
-def _fly_kernel(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, y, u, div_step):
+def _fly_kernel(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record, y, u, div_step,
+                stats, rate_dt, hold, rise_fraction, f_stats, i_stats):
     for b in numba.prange(gains.shape[0]):
         s = x0[b].copy()
         ref = table[group[b]]
         U = np.empty(4)
         Ua = np.zeros(4)
-        k1 = np.empty(12)
-        k2 = np.empty(12)
-        k3 = np.empty(12)
-        k4 = np.empty(12)
-        tmp = np.empty(12)
-        old = np.empty(12)
+        work = np.empty((6, 12))
+        yk = np.empty(4)
+        abs_e = np.zeros(4)
+        sq_e = np.zeros(4)
+        ua_sum = np.zeros(4)
+        ybuf = np.empty((n_steps + 1 if stats else 0, 4))
         Wr = 0.0  # hover: all rotors equal
         frozen = False
         div_step[b] = -1
@@ -96,23 +199,30 @@ def _fly_kernel(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, y, u, d
             else:
                 _smc_inputs(s, ref[k], gains[b], Wr, phi_b, p, U)
                 Wr = _rotor_map(U, p, Ua)
-            y[b, k, 0] = s[5]
-            y[b, k, 1] = s[0]
-            y[b, k, 2] = s[1]
-            y[b, k, 3] = s[2]
-            for c in range(4):
-                u[b, k, c] = Ua[c]
+            yk[0] = s[5]
+            yk[1] = s[0]
+            yk[2] = s[1]
+            yk[3] = s[2]
+            if record:
+                for c in range(4):
+                    y[b, k, c] = yk[c]
+                    u[b, k, c] = Ua[c]
+            if stats:
+                for c in range(4):
+                    ybuf[k, c] = yk[c]
+                    e = yk[c] - ref[k, c, 0]
+                    sq_e[c] += e * e
+                    if k < n_steps:  # left Riemann sums
+                        abs_e[c] += abs(e)
+                        ua_sum[c] += abs(Ua[c])
             if frozen or k == n_steps:
                 continue
-            old[:] = s
-            if use_rk4:
-                _rk4_step(s, Ua, Wr, p, dt, k1, k2, k3, k4, tmp)
-            else:
-                _euler_step(s, Ua, Wr, p, dt, k1)
-            if _diverged(s):
-                s[:] = old
+            if not _advance(s, Ua, Wr, p, dt, use_rk4, work):
                 frozen = True
                 div_step[b] = k + 1
+        if stats:
+            _flight_stats(ybuf, ref, ua_sum, abs_e, sq_e, rate_dt, dt, hold, rise_fraction,
+                          f_stats[b], i_stats[b])
 
 
 def _fly_reference(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, y, u, div_step):
@@ -149,6 +259,18 @@ def n_steps_for(t_f: float, dt: float) -> int:
     return int(round(t_f / dt))
 
 
+def _batch(gains, table, group, x0):
+    """The kernels' arguments as contiguous float64/int64 arrays, checked."""
+    gains = np.ascontiguousarray(gains, dtype=np.float64)
+    B = gains.shape[0]
+    table = np.ascontiguousarray(table, dtype=np.float64)
+    group = np.ascontiguousarray(np.broadcast_to(group, (B,)), dtype=np.int64)
+    if group.size and (group.min() < 0 or group.max() >= table.shape[0]):
+        raise ValueError("group index outside the reference table")
+    x0 = np.zeros((B, 12)) if x0 is None else np.ascontiguousarray(x0, dtype=np.float64)
+    return gains, table, group, x0
+
+
 def fly(
     gains: np.ndarray,
     table: np.ndarray,
@@ -182,23 +304,108 @@ def fly(
         0 for ``sgn`` (the thesis); > 0 for ``sat(s / boundary_layer)``.
     engine : "numba" (compiled, parallel over the batch) or "numpy" (reference).
     """
-    gains = np.ascontiguousarray(gains, dtype=np.float64)
+    gains, table, group, x0 = _batch(gains, table, group, x0)
     B = gains.shape[0]
-    table = np.ascontiguousarray(table, dtype=np.float64)
-    group = np.ascontiguousarray(np.broadcast_to(group, (B,)), dtype=np.int64)
-    if group.size and (group.min() < 0 or group.max() >= table.shape[0]):
-        raise ValueError("group index outside the reference table")
-    x0 = np.zeros((B, 12)) if x0 is None else np.ascontiguousarray(x0, dtype=np.float64)
     n_steps = table.shape[1] - 1
     y = np.empty((B, n_steps + 1, 4))
     u = np.empty((B, n_steps + 1, 4))
     div_step = np.empty(B, dtype=np.int64)
-    run = _fly_kernel if engine == "numba" else _fly_reference
-    run(gains, table, group, x0, vehicle, float(dt), n_steps, integrator == "rk4",
-        float(boundary_layer), y, u, div_step)
+    args = (gains, table, group, x0, vehicle, float(dt), n_steps, integrator == "rk4",
+            float(boundary_layer))
+    if engine == "numba":
+        _fly_kernel(*args, True, y, u, div_step, False, 0.0, 0.0, 0.0,
+                    np.empty((B, 0, 4)), np.empty((B, 0, 4), dtype=np.int64))
+    else:
+        _fly_reference(*args, y, u, div_step)
     time = np.arange(n_steps + 1) * float(dt)
     return FlightResult(time=time, y=y.transpose(1, 0, 2), u=u.transpose(1, 0, 2),
                         diverged_step=div_step)
+
+
+@dataclass(frozen=True)
+class FlightStats:
+    """What the tuning costs need of each flight, accumulated while it flies.
+
+    Per vehicle and channel ``[z, phi, theta, psi]``, with ``e = y - y_d``, ``y_d``
+    the reference value, and samples ``k = 0 .. T-1``:
+
+    Attributes
+    ----------
+    abs_error : (B, 4)
+        ``sum_{k < T-1} |e_k|`` (m or rad; times ``dt``: the left Riemann integral).
+    sq_error : (B, 4)
+        ``sum_k e_k^2`` over all T samples (m^2 or rad^2).
+    abs_input : (B, 4)
+        ``sum_{k < T-1} |U_k|`` of the applied inputs (N or N m; times ``dt``: the integral).
+    k_ss : (B, 4) int
+        Steady-state index: 1 + the last ``k`` with ``|y_{k+1} - y_k| >= rate dt``, else 0.
+    settled : (B, 4) bool
+        ``(T - 1 - k_ss) dt >= hold``.
+    y_ss : (B, 4)
+        Mean of ``y`` over ``[k_ss, T)`` if settled, else the final value.
+    y_d_final : (B, 4)
+        The reference value at the last sample.
+    k_rise : (B, 4) int
+        First ``k`` with ``y_k sign(y_ss) >= fraction |y_ss|`` (``sign(0) = +1``), or -1.
+    diverged_step : (B,) int
+        As in :class:`FlightResult`.
+    """
+
+    abs_error: np.ndarray
+    sq_error: np.ndarray
+    abs_input: np.ndarray
+    k_ss: np.ndarray
+    settled: np.ndarray
+    y_ss: np.ndarray
+    y_d_final: np.ndarray
+    k_rise: np.ndarray
+    diverged_step: np.ndarray
+
+
+def fly_stats(
+    gains: np.ndarray,
+    table: np.ndarray,
+    group: np.ndarray,
+    vehicle: Vehicle,
+    *,
+    steady_rate: float,
+    steady_hold: float,
+    rise_fraction: float,
+    dt: float = 1e-3,
+    x0: np.ndarray | None = None,
+    integrator: Integrator = "rk4",
+    boundary_layer: float = 0.0,
+    record: bool = False,
+) -> tuple[FlightStats, FlightResult | None]:
+    """Fly like :func:`fly` (numba engine) and accumulate :class:`FlightStats` in flight.
+
+    Nothing of size ``(T, B, 4)`` is stored unless ``record`` is true, in which
+    case the recorded :class:`FlightResult` is returned too (else None).
+    ``steady_rate`` (1/s), ``steady_hold`` (s) and ``rise_fraction`` define
+    ``k_ss``, ``settled`` and ``k_rise``.
+    """
+    gains, table, group, x0 = _batch(gains, table, group, x0)
+    B = gains.shape[0]
+    n_steps = table.shape[1] - 1
+    T = n_steps + 1 if record else 0
+    y = np.empty((B, T, 4))
+    u = np.empty((B, T, 4))
+    div_step = np.empty(B, dtype=np.int64)
+    f_stats = np.empty((B, 5, 4))
+    i_stats = np.empty((B, 3, 4), dtype=np.int64)
+    _fly_kernel(gains, table, group, x0, vehicle, float(dt), n_steps, integrator == "rk4",
+                float(boundary_layer), record, y, u, div_step, True, steady_rate * dt,
+                float(steady_hold), float(rise_fraction), f_stats, i_stats)
+    stats = FlightStats(
+        abs_error=f_stats[:, 0], sq_error=f_stats[:, 1], abs_input=f_stats[:, 2],
+        y_ss=f_stats[:, 3], y_d_final=f_stats[:, 4], k_ss=i_stats[:, 0],
+        settled=i_stats[:, 1].astype(bool), k_rise=i_stats[:, 2], diverged_step=div_step,
+    )
+    flights = None
+    if record:
+        flights = FlightResult(time=np.arange(n_steps + 1) * float(dt), y=y.transpose(1, 0, 2),
+                               u=u.transpose(1, 0, 2), diverged_step=div_step)
+    return stats, flights
 
 
 _position_loop = _jit(model.position_loop)
@@ -223,12 +430,7 @@ def position_controlled_step(states, u, gains, Wr, p, dt, phi_b, use_rk4, ok, Ua
     ref = np.zeros((4, 3))
     U = np.empty(4)
     Ua = np.empty(4)
-    k1 = np.empty(12)
-    k2 = np.empty(12)
-    k3 = np.empty(12)
-    k4 = np.empty(12)
-    tmp = np.empty(12)
-    old = np.empty(12)
+    work = np.empty((6, 12))
     floor = MIN_THRUST_FRACTION * p.g - p.g
     for i in range(states.shape[0]):
         if not ok[i]:
@@ -245,11 +447,4 @@ def position_controlled_step(states, u, gains, Wr, p, dt, phi_b, use_rk4, ok, Ua
         Wr[i] = _rotor_map(U, p, Ua)
         for c in range(4):
             Ua_out[i, c] = Ua[c]
-        old[:] = s
-        if use_rk4:
-            _rk4_step(s, Ua, Wr[i], p, dt, k1, k2, k3, k4, tmp)
-        else:
-            _euler_step(s, Ua, Wr[i], p, dt, k1)
-        if _diverged(s):
-            s[:] = old
-            ok[i] = False
+        ok[i] = _advance(s, Ua, Wr[i], p, dt, use_rk4, work)

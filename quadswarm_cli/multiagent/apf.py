@@ -42,6 +42,7 @@ pair forces (O(N) for a sparse swarm). Tests hold all paths equal.
 from __future__ import annotations
 
 import math
+import os
 import types
 from dataclasses import dataclass, fields
 from typing import Literal
@@ -56,15 +57,24 @@ from quadswarm_cli.errors import ConfigError
 
 __all__ = [
     "APFGains",
+    "NeighbourList",
     "PAIRS_MIN_AGENTS",
     "fa",
     "fr",
     "gradient",
     "gradient_reference",
+    "lemma_aggregate",
     "lemma_gains",
+    "neighbour_potential",
+    "node_potential",
     "potential",
     "single_agent_gains",
 ]
+
+# OpenMP threads that spin while they wait burn the cores other processes need:
+# on a shared machine short parallel regions (a swarm step) then run several
+# times slower than serial code. Waiting threads sleep unless the user says otherwise.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 #: With a communication radius, :func:`gradient` switches from the all-pairs
 #: kernel to the cKDTree neighbour-pair kernel from this many agents on.
@@ -304,15 +314,25 @@ def single_agent_gains(
 
 # ----------------------------------------------------------------------------- the maths
 # Written once on squared distances d2 = d^2 (m^2); works on numpy arrays and,
-# compiled below, on scalars inside the numba kernels.
+# compiled below, on scalars inside the numba kernels. The forces (4.7)/(4.8)
+# per metre of offset are sums of two kinds of term: a cone ``k / sqrt(d2 + cm^2)``
+# and a Gaussian well ``(2 k / w) exp(-d2 / w)``.
+
+
+def _cone(d2, k, cm):
+    return k / np.sqrt(d2 + cm * cm)
+
+
+def _well(d2, k, w):
+    return (2.0 * k / w) * np.exp(-d2 / w)
 
 
 def _fa_d2(d2, ka, ks, a, cm):
-    return ka / np.sqrt(d2 + cm * cm) + (2.0 * ks / a) * np.exp(-d2 / a)  # (4.7)
+    return _cone(d2, ka, cm) + _well(d2, ks, a)  # (4.7)
 
 
 def _fr_d2(d2, kr, r, kl, cm):
-    return (2.0 * kr / r) * np.exp(-d2 / r) + kl / np.sqrt(d2 + cm * cm)  # (4.8)
+    return _well(d2, kr, r) + _cone(d2, kl, cm)  # (4.8)
 
 
 def _va_d2(d2, ka, ks, a, cm):
@@ -321,6 +341,31 @@ def _va_d2(d2, ka, ks, a, cm):
 
 def _vr_d2(d2, kr, r, kl, cm):
     return kr * np.exp(-d2 / r) - kl * np.sqrt(d2 + cm * cm)  # (4.6), neighbour term
+
+
+def node_potential(d: float | np.ndarray, g: APFGains) -> float | np.ndarray:
+    """One node's term of (4.6) at distance ``d`` (m), PU:
+    ``ka sqrt(d^2 + cm^2) - ks exp(-d^2/a)``."""
+    d = np.asarray(d, dtype=float)
+    return _va_d2(d * d, g.ka, g.ks, g.a, g.cm)
+
+
+def neighbour_potential(d: float | np.ndarray, g: APFGains) -> float | np.ndarray:
+    """One neighbour's term of (4.6) at distance ``d`` (m), PU:
+    ``kr exp(-d^2/r) - kl sqrt(d^2 + cm^2)``."""
+    d = np.asarray(d, dtype=float)
+    return _vr_d2(d * d, g.kr, g.r, g.kl, g.cm)
+
+
+def lemma_aggregate(d: float | np.ndarray, g: APFGains, n_agents: int, n_nodes: int):
+    """Lemma 4.3.2's ``[M-(N-1)dl] ka sqrt(d^2+cm^2) + [(N-1)-M ds] kr exp(-d^2/r)``, PU,
+    with ``dl = kl/ka`` and ``ds = ks/kr`` (0 when ``kr = 0``): minimal at ``d = de``
+    for the gains of :func:`lemma_gains`."""
+    d = np.asarray(d, dtype=float)
+    n, m = n_agents, n_nodes
+    dl, ds = g.kl / g.ka, (g.ks / g.kr if g.kr else 0.0)
+    return (m - (n - 1) * dl) * g.ka * np.sqrt(d * d + g.cm * g.cm) \
+        + ((n - 1) - m * ds) * g.kr * np.exp(-d * d / g.r)
 
 
 def fa(d: float | np.ndarray, g: APFGains) -> float | np.ndarray:
@@ -517,7 +562,7 @@ def gradient_reference(
 
 # ----------------------------------------------------------------------------- numba kernels
 
-# Scalar copies of (4.7) and (4.8) for the kernels. The Gaussian terms
+# (4.7) and (4.8) in the kernels, from the same terms. The Gaussian terms
 # (2 ks / a) exp(-d2 / a) and (2 kr / r) exp(-d2 / r) are skipped beyond the
 # squared distance ``cut`` where they fall below _GAUSS_FLOOR (PU/m^2): at most
 # 1e-18 times the offset, far below the rounding error of the sums, and it
@@ -532,59 +577,90 @@ def _gauss_cut(c: float, w: float) -> float:
     return w * max(math.log(abs(c) / _GAUSS_FLOOR), 0.0)
 
 
+_cone_nb = njit(inline="always", cache=True)(_cone)
+_well_nb = njit(inline="always", cache=True)(_well)
+
+
 @njit(inline="always", cache=True)
 def _fa_nb(d2, ka, ks, a, cm, cut):
-    e = (2.0 * ks / a) * np.exp(-d2 / a) if d2 < cut else 0.0
-    return ka / np.sqrt(d2 + cm * cm) + e  # (4.7)
+    return _cone_nb(d2, ka, cm) + (_well_nb(d2, ks, a) if d2 < cut else 0.0)  # (4.7)
 
 
 @njit(inline="always", cache=True)
 def _fr_nb(d2, kr, r, kl, cm, cut):
-    e = (2.0 * kr / r) * np.exp(-d2 / r) if d2 < cut else 0.0
-    return e + kl / np.sqrt(d2 + cm * cm)  # (4.8)
+    return (_well_nb(d2, kr, r) if d2 < cut else 0.0) + _cone_nb(d2, kl, cm)  # (4.8)
 
 
-def _grad_dense_py(
-    x, nodes, node_mask, alive, assignment, radius2, ka, ks, a, kr, r, kl, cm, cut_a, cut_r
-):
+@njit(fastmath={"reassoc", "nsz"}, error_model="numpy", cache=True)
+def _cone_row(xi0, xi1, xi2, X0, X1, X2, w, radius2, kl, cm, dd):
+    """``sum_j w_j cone(|x_i - x_j|^2) (x_i - x_j)`` over the agents within the
+    radius (the cone term of (4.8)), and the squared distances into ``dd (N,)``.
+
+    Branch-free, so it vectorises; the sum is reassociated (the one fastmath
+    licence: partial sums per SIMD lane). The self-pair adds ``cone * 0 = 0``.
+    """
+    g0 = 0.0
+    g1 = 0.0
+    g2 = 0.0
+    for j in range(X0.shape[0]):
+        d0 = xi0 - X0[j]
+        d1 = xi1 - X1[j]
+        d2 = xi2 - X2[j]
+        q = d0 * d0 + d1 * d1 + d2 * d2
+        dd[j] = q
+        f = _cone_nb(q, kl, cm) * (w[j] if q <= radius2 else 0.0)
+        g0 += f * d0
+        g1 += f * d1
+        g2 += f * d2
+    return g0, g1, g2
+
+
+def _grad_neighbours_py(x, alive, radius2, n_chunks, kr, r, kl, cm, cut_r, out):
+    """Subtract every live neighbour's (4.8) force from ``out (N, 3)``: all pairs.
+
+    Per agent ``i``, the cone term of every pair in one vectorised pass
+    (:func:`_cone_row`); then the Gaussian term of the pairs ``(i, j > i)``
+    inside its cut, each pair once, the partner's share into the chunk's own
+    accumulator. Chunk ``c`` takes the rows ``c, c + n_chunks, ...`` so that the
+    triangle is shared evenly.
+    """
     n = x.shape[0]
-    m = nodes.shape[0]
-    out = np.zeros((n, 3))
-    for i in prange(n):
-        if not alive[i]:
-            continue
-        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
-        g0 = 0.0
-        g1 = 0.0
-        g2 = 0.0
-        ai = assignment[i]
-        for k in range(m):
-            if not node_mask[k] or (ai >= 0 and ai != k):
+    X0 = np.ascontiguousarray(x[:, 0])
+    X1 = np.ascontiguousarray(x[:, 1])
+    X2 = np.ascontiguousarray(x[:, 2])
+    w = np.zeros(n)
+    for j in range(n):
+        if alive[j]:
+            w[j] = 1.0
+    acc = np.zeros((n_chunks, n, 3))
+    for c in prange(n_chunks):
+        dd = np.empty(n)
+        for i in range(c, n, n_chunks):
+            if not alive[i]:
                 continue
-            d0 = xi0 - nodes[k, 0]
-            d1 = xi1 - nodes[k, 1]
-            d2 = xi2 - nodes[k, 2]
-            f = _fa_nb(d0 * d0 + d1 * d1 + d2 * d2, ka, ks, a, cm, cut_a)
-            g0 += f * d0
-            g1 += f * d1
-            g2 += f * d2
-        for j in range(n):
-            if j == i or not alive[j]:
-                continue
-            d0 = xi0 - x[j, 0]
-            d1 = xi1 - x[j, 1]
-            d2 = xi2 - x[j, 2]
-            dd = d0 * d0 + d1 * d1 + d2 * d2
-            if dd > radius2:
-                continue
-            f = _fr_nb(dd, kr, r, kl, cm, cut_r)
-            g0 -= f * d0
-            g1 -= f * d1
-            g2 -= f * d2
-        out[i, 0] = g0
-        out[i, 1] = g1
-        out[i, 2] = g2
-    return out
+            xi0, xi1, xi2 = X0[i], X1[i], X2[i]
+            g0, g1, g2 = _cone_row(xi0, xi1, xi2, X0, X1, X2, w, radius2, kl, cm, dd)
+            for j in range(i + 1, n):
+                q = dd[j]
+                if q < cut_r and q <= radius2 and alive[j]:
+                    e = _well_nb(q, kr, r)
+                    f0 = e * (xi0 - X0[j])
+                    f1 = e * (xi1 - X1[j])
+                    f2 = e * (xi2 - X2[j])
+                    g0 += f0
+                    g1 += f1
+                    g2 += f2
+                    acc[c, j, 0] += f0
+                    acc[c, j, 1] += f1
+                    acc[c, j, 2] += f2
+            out[i, 0] -= g0
+            out[i, 1] -= g1
+            out[i, 2] -= g2
+    for j in prange(n):
+        for c in range(n_chunks):
+            out[j, 0] += acc[c, j, 0]
+            out[j, 1] += acc[c, j, 1]
+            out[j, 2] += acc[c, j, 2]
 
 
 def _grad_nodes_py(x, nodes, node_mask, alive, assignment, ka, ks, a, cm, cut_a):
@@ -654,11 +730,12 @@ def _compile_twice(fn):
     return njit(parallel=True, cache=True)(fn), njit(cache=True)(serial)
 
 
-_grad_dense, _grad_dense_serial = _compile_twice(_grad_dense_py)
+_grad_neighbours, _grad_neighbours_serial = _compile_twice(_grad_neighbours_py)
 _grad_nodes, _grad_nodes_serial = _compile_twice(_grad_nodes_py)
 _grad_pairs, _grad_pairs_serial = _compile_twice(_grad_pairs_py)
 
-#: Below this many pair evaluations (N (N + M)) the serial kernels are used.
+#: Below this many pair evaluations (N^2 agent pairs, N M agent-node pairs) the
+#: serial kernels are used.
 SERIAL_MAX_WORK = 1 << 15
 
 
@@ -671,6 +748,41 @@ def _neighbour_pairs(x: np.ndarray, alive: np.ndarray, radius: float) -> np.ndar
     return np.ascontiguousarray(idx[pairs], dtype=np.int64)
 
 
+class NeighbourList:
+    """A Verlet list for :func:`gradient`'s ``"pairs"`` method over a run.
+
+    Holds the live pairs within ``radius + skin`` (m) of the positions at its
+    last build, and rebuilds (cKDTree) only when an agent has moved more than
+    ``skin / 2`` since, or the set of live agents changed. Every pair within
+    ``radius`` now is then in the list (each of the two moved less than
+    ``skin / 2``), and the kernel keeps exactly those within ``radius``: the
+    gradient is the one of a fresh tree, in another summation order.
+    """
+
+    def __init__(self, radius: float, skin: float | None = None):
+        self.radius = float(radius)
+        self.skin = 0.2 * self.radius if skin is None else float(skin)
+        self.builds = 0
+        self._x: np.ndarray | None = None
+        self._alive: np.ndarray | None = None
+        self._pairs = np.zeros((0, 2), dtype=np.int64)
+
+    def pairs(self, x: np.ndarray, alive: np.ndarray) -> np.ndarray:
+        """(P, 2) int64 candidate pairs for positions ``x (N, 3)`` and ``alive (N,)``."""
+        stale = (
+            self._x is None
+            or self._x.shape != x.shape
+            or not np.array_equal(alive, self._alive)
+            or np.max(np.sum((x - self._x) ** 2, axis=1), initial=0.0) > (0.5 * self.skin) ** 2
+        )
+        if stale:
+            self._pairs = _neighbour_pairs(x, alive, self.radius + self.skin)
+            self._x = x.copy()
+            self._alive = alive.copy()
+            self.builds += 1
+        return self._pairs
+
+
 def gradient(
     x: np.ndarray,
     nodes: np.ndarray,
@@ -681,6 +793,7 @@ def gradient(
     assignment: np.ndarray | None = None,
     *,
     method: GradientMethod = "auto",
+    neighbours: NeighbourList | None = None,
 ) -> np.ndarray:
     """``grad_{x_i} V_i`` for every agent, compiled; equal to :func:`gradient_reference`.
 
@@ -702,6 +815,9 @@ def gradient(
         swarm. ``"reference"``: :func:`gradient_reference`. ``"auto"`` takes
         ``"pairs"`` when a radius is given and ``N >= PAIRS_MIN_AGENTS``,
         else ``"dense"``.
+    neighbours : NeighbourList, optional
+        With ``"pairs"``: candidate pairs kept from step to step (its radius must
+        be ``neighbour_radius``) instead of a new cKDTree every call.
 
     Returns
     -------
@@ -717,19 +833,27 @@ def gradient(
         method = "pairs" if neighbour_radius is not None and n >= PAIRS_MIN_AGENTS else "dense"
     cut_a = _gauss_cut(2.0 * g.ks / g.a, g.a)
     cut_r = _gauss_cut(2.0 * g.kr / g.r, g.r)
-    small = n * (n + nodes.shape[0]) <= SERIAL_MAX_WORK
+    small = n * n <= SERIAL_MAX_WORK
+    if method not in ("dense", "pairs"):
+        raise ValueError(f"unknown gradient method {method!r}")
+    if method == "pairs" and neighbour_radius is None:
+        raise ValueError('method="pairs" needs a neighbour_radius')
+    # the node terms are N M evaluations: rarely worth a parallel launch
+    nodes_kernel = _grad_nodes_serial if n * nodes.shape[0] <= SERIAL_MAX_WORK else _grad_nodes
+    out = nodes_kernel(x, nodes, node_mask, alive, assignment, g.ka, g.ks, g.a, g.cm, cut_a)
     if method == "dense":
-        kernel = _grad_dense_serial if small else _grad_dense
-        return kernel(x, nodes, node_mask, alive, assignment, radius2, *g.as_tuple(), cut_a, cut_r)
-    if method == "pairs":
-        if neighbour_radius is None:
-            raise ValueError('method="pairs" needs a neighbour_radius')
-        nodes_kernel = _grad_nodes_serial if small else _grad_nodes
-        out = nodes_kernel(x, nodes, node_mask, alive, assignment, g.ka, g.ks, g.a, g.cm, cut_a)
-        pairs = _neighbour_pairs(x, alive, float(neighbour_radius))
-        if pairs.shape[0]:
-            n_chunks = max(1, min(numba.get_num_threads(), pairs.shape[0] // 4096))
-            pairs_kernel = _grad_pairs_serial if n_chunks == 1 else _grad_pairs
-            pairs_kernel(x, pairs, radius2, n_chunks, g.kr, g.r, g.kl, g.cm, cut_r, out)
+        n_chunks = 1 if small else max(1, min(2 * numba.get_num_threads(), n))
+        kernel = _grad_neighbours_serial if small else _grad_neighbours
+        kernel(x, alive, radius2, n_chunks, g.kr, g.r, g.kl, g.cm, cut_r, out)
         return out
-    raise ValueError(f"unknown gradient method {method!r}")
+    if neighbours is None:
+        pairs = _neighbour_pairs(x, alive, float(neighbour_radius))
+    else:
+        if neighbours.radius != float(neighbour_radius):
+            raise ValueError("neighbours.radius differs from neighbour_radius")
+        pairs = neighbours.pairs(x, alive)
+    if pairs.shape[0]:
+        n_chunks = max(1, min(numba.get_num_threads(), pairs.shape[0] // 4096))
+        pairs_kernel = _grad_pairs_serial if n_chunks == 1 else _grad_pairs
+        pairs_kernel(x, pairs, radius2, n_chunks, g.kr, g.r, g.kl, g.cm, cut_r, out)
+    return out
