@@ -107,6 +107,10 @@ class CostConfig(Strict):
     steady_hold: float = Field(0.5, ge=0, le=3600, description="steady for at least this long, s")
     tau_penalty: float = Field(20.0, gt=0, le=1e6, description="tau when not settled, s")
     divergence_penalty: float = Field(1.0e6, gt=0, le=1e15, description="J of a diverged flight")
+    aggregate: Literal["mean", "mean_std", "cvar", "max"] = Field(
+        "mean", description="J over an ensemble's members: mean, mean + k std, CVaR, worst")
+    aggregate_k: float = Field(1.0, ge=0, le=1e3, description="k of mean_std")
+    cvar_alpha: float = Field(0.2, gt=0, le=1, description="worst fraction of cvar")
 
 
 class Gains(Strict):
@@ -149,3 +153,86 @@ class OutputConfig(Strict):
     """Where the result file goes; null = ``results/<config stem>.h5``."""
 
     path: str | None = None
+
+
+class Spread(Strict):
+    """A relative spread: each member gets ``nominal * (1 + rel * U(-1, 1))``."""
+
+    rel: float = Field(0.0, ge=0, lt=1, description="relative half-width, 0 <= rel < 1")
+
+
+class VehicleSpread(Strict):
+    """Spreads of the plant's Table 2.1 parameters (the controller keeps the nominal ones)."""
+
+    m: Spread = Spread()
+    l: Spread = Spread()
+    Ixx: Spread = Spread()
+    Iyy: Spread = Spread()
+    Izz: Spread = Spread()
+    Jr: Spread = Spread()
+    Kf: Spread = Spread()
+    Km: Spread = Spread()
+
+
+class MotorConfig(Strict):
+    """First-order rotor-speed lag ``tau Om' = Om_c - Om``."""
+
+    tau: float = Field(0.0, ge=0, le=10, description="time constant, s; 0 = ideal rotors")
+    tau_rel: float = Field(0.0, ge=0, lt=1, description="relative spread of tau")
+
+
+class NoiseConfig(Strict):
+    """Zero-mean Gaussian noise on what the controller measures (standard deviations)."""
+
+    attitude: float = Field(0.0, ge=0, le=1, description="phi, theta, psi, rad")
+    rate: float = Field(0.0, ge=0, le=100, description="angular rates, rad/s")
+    altitude: float = Field(0.0, ge=0, le=100, description="z, m")
+    climb_rate: float = Field(0.0, ge=0, le=100, description="z', m/s")
+
+
+class GustConfig(Strict):
+    """One 1-cos discrete gust per member, horizontal, in a random direction."""
+
+    amplitude: float = Field(0.0, ge=0, le=100, description="peak gust speed, m/s")
+    duration: float = Field(1.0, gt=0, le=3600, description="s")
+    start_min: float = Field(0.0, ge=0, le=3600, description="earliest start, s")
+    start_max: float = Field(0.0, ge=0, le=3600, description="latest start, s")
+
+    @model_validator(mode="after")
+    def _start_range(self) -> GustConfig:
+        if self.start_max < self.start_min:
+            raise ValueError(f"start_max ({self.start_max}) must be at least start_min "
+                             f"({self.start_min})")
+        return self
+
+
+class TurbulenceConfig(Strict):
+    """Dryden-like turbulence: first-order Gauss-Markov velocity on each axis."""
+
+    sigma: float = Field(0.0, ge=0, le=100, description="standard deviation, m/s")
+    time_constant: float = Field(1.0, gt=0, le=1e4, description="correlation time, s")
+
+
+class WindConfig(Strict):
+    """Wind ``w(t)`` = constant + gust + turbulence, acting through ``F = drag (w - v)``."""
+
+    drag: float = Field(0.0, ge=0, le=1e3, description="linear drag coefficient c_d, N s/m")
+    speed: float = Field(0.0, ge=0, le=100,
+                         description="constant wind speed, m/s (horizontal, random direction)")
+    gust: GustConfig = GustConfig()
+    turbulence: TurbulenceConfig = TurbulenceConfig()
+
+
+class EnsembleConfig(Strict):
+    """The plants a gain set is flown on (docs/model.md, "Ensembles")."""
+
+    members: int = Field(1, ge=1, le=100_000, description="M sampled plants")
+    seed: int = seed_field("seed of the Generator that samples the members")
+    vehicle: VehicleSpread = VehicleSpread()
+    motor: MotorConfig = MotorConfig()
+    noise: NoiseConfig = NoiseConfig()
+    wind: WindConfig = WindConfig()
+    control_dt: float | None = Field(
+        None, gt=0, le=1, description="control period, s, a multiple of simulation.dt; "
+        "null = dt")
+    delay: int = Field(0, ge=0, le=1000, description="command delay, control periods")

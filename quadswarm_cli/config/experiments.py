@@ -10,6 +10,7 @@ from pydantic import Field, model_validator
 from quadswarm_cli.config.common import (
     Bounds,
     CostConfig,
+    EnsembleConfig,
     Gains,
     OutputConfig,
     SignalsConfig,
@@ -21,6 +22,7 @@ from quadswarm_cli.config.common import (
 from quadswarm_cli.flight.params import GAIN_NAMES, Vehicle, make_vehicle
 from quadswarm_cli.flight.signals import SignalSpec
 from quadswarm_cli.tuning.cost import TERMS, CostSettings, FlightSetup
+from quadswarm_cli.tuning.ensemble import control_every, sample
 
 
 class FlightExperiment(Strict):
@@ -32,6 +34,23 @@ class FlightExperiment(Strict):
     cost: CostConfig = CostConfig()
     bounds: Bounds = Bounds()
     output: OutputConfig = OutputConfig()
+    ensemble: EnsembleConfig | None = Field(
+        None, description="fly every gain set on these sampled plants; null = the nominal one")
+
+    @model_validator(mode="after")
+    def _control_dt_is_a_multiple_of_dt(self) -> FlightExperiment:
+        e = self.ensemble
+        if e is not None and e.control_dt is not None:
+            try:
+                control_every(e.control_dt, self.simulation.dt)
+            except ValueError:
+                raise ValueError(
+                    f"ensemble.control_dt = {e.control_dt} is not a whole multiple of "
+                    f"simulation.dt = {self.simulation.dt}") from None
+        if e is not None and e.wind.gust.start_max > self.simulation.t_f:
+            raise ValueError(f"ensemble.wind.gust.start_max = {e.wind.gust.start_max} is past "
+                             f"simulation.t_f = {self.simulation.t_f}")
+        return self
 
 
 class SimulateConfig(FlightExperiment):
@@ -93,6 +112,8 @@ def flight_setup_of(cfg: FlightExperiment) -> FlightSetup:
         mode=sig.mode,
         signals=SignalSpec(sig.step_amplitude, sig.sine_amplitude, sig.sine_omega),
         engine=sim.engine,
+        ensemble=None if cfg.ensemble is None else sample(
+            cfg.ensemble, cfg.vehicle.model_dump(), sim.dt),
     )
 
 
@@ -106,6 +127,9 @@ def cost_of(cfg: CostConfig) -> CostSettings:
         steady_hold=cfg.steady_hold,
         tau_penalty=cfg.tau_penalty,
         divergence_penalty=cfg.divergence_penalty,
+        aggregate=cfg.aggregate,
+        aggregate_k=cfg.aggregate_k,
+        cvar_alpha=cfg.cvar_alpha,
     )
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numba
@@ -30,7 +30,6 @@ Integrator = Literal["rk4", "euler"]
 _jit = numba.njit(cache=True, error_model="numpy", inline="always")
 _switching = _jit(model.switching)
 _smc_inputs = _jit(model.smc_inputs)
-_rotor_map = _jit(model.rotor_map)
 _diverged = _jit(model.diverged)
 
 
@@ -82,6 +81,16 @@ def _stage_trig(trig, state, h, k):
 
 
 _angle_trig = _jit(model.angle_trig)
+_rotor_command = _jit(model.rotor_command)
+_rotor_inputs = _jit(model.rotor_inputs)
+_rotor_map = _jit(_rebind(model.rotor_map, rotor_command=_rotor_command,
+                          rotor_inputs=_rotor_inputs))
+_rotor_lag = _jit(_rebind(model.rotor_lag, rotor_command=_rotor_command,
+                          rotor_inputs=_rotor_inputs))
+_mix = _jit(model._mix)
+_gaussian = _jit(_rebind(model.gaussian, _mix=_mix))
+_measure = _jit(_rebind(model.measure, gaussian=_gaussian))
+_wind = _jit(_rebind(model.wind, gaussian=_gaussian))
 _derivative = _jit(_rebind(model.derivative, angle_trig=_angle_trig))
 _smc_inputs = _jit(_rebind(model.smc_inputs, switching=_switching))
 _rk4_step = _jit(_rebind(model.rk4_step, derivative=_derivative, angle_trig=_angle_trig,
@@ -90,15 +99,15 @@ _euler_step = _jit(_rebind(model.euler_step, derivative=_derivative, angle_trig=
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _advance(s, Ua, Wr, p, dt, use_rk4, work):
+def _advance(s, Ua, Wr, p, dt, use_rk4, work, drag=None):
     """The step both flight loops take: integrate ``s (12,)`` over ``dt`` with the
-    inputs ``Ua`` held; a state that diverges is restored and False is returned.
-    ``work (6, 12)`` is scratch."""
+    inputs ``Ua`` (and the wind of ``drag``, see ``model.derivative``) held; a state
+    that diverges is restored and False is returned. ``work (6, 12)`` is scratch."""
     work[5] = s
     if use_rk4:
-        _rk4_step(s, Ua, Wr, p, dt, work[0], work[1], work[2], work[3], work[4])
+        _rk4_step(s, Ua, Wr, p, dt, work[0], work[1], work[2], work[3], work[4], drag)
     else:
-        _euler_step(s, Ua, Wr, p, dt, work[0])
+        _euler_step(s, Ua, Wr, p, dt, work[0], drag)
     if _diverged(s):
         s[:] = work[5]
         return False
@@ -175,57 +184,130 @@ def _flight_stats(ybuf, ref, ua_sum, abs_e, sq_e, rate_dt, dt, hold, rise_fracti
         i_out[2, c] = k_rise
 
 
+@numba.njit(cache=True, error_model="numpy")  # not inlined: parfors cannot build one
+def _plant_vehicle(r):
+    """The :class:`Vehicle` of one row of :attr:`Plant.vehicles`."""
+    return Vehicle(r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10], r[11],
+                   r[12], r[13], r[14], r[15], r[16], r[17])
+
+
+def _fly_one(b, gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record, y, u, div_step,
+             stats, rate_dt, hold, rise_fraction, f_stats, i_stats, plant=None, ext=None,
+             keys=None, std=None, n_ctrl=1, n_delay=0):
+    """Vehicle ``b`` of :func:`_fly_kernel`."""
+    s = x0[b].copy()
+    ref = table[group[b]]
+    U = np.empty(4)
+    Ua = np.zeros(4)
+    work = np.empty((6, 12))
+    yk = np.empty(4)
+    abs_e = np.zeros(4)
+    sq_e = np.zeros(4)
+    ua_sum = np.zeros(4)
+    ybuf = np.empty((n_steps + 1 if stats else 0, 4))
+    Wr = 0.0  # hover: all rotors equal
+    frozen = False
+    div_step[b] = -1
+    if plant is not None:  # the plant of docs/model.md section "Plant realism"
+        pv = _plant_vehicle(plant[b])
+        decay, kf_ratio, km_ratio, cdm = ext[b, 0], ext[b, 1], ext[b, 2], ext[b, 3]
+        wpar = ext[b, 4:14]
+        lag = decay > 0.0
+        noisy = std.max() > 0.0
+        key = keys[b]
+        om = np.full(4, math.sqrt(pv.m * pv.g / (4.0 * pv.Kf)))
+        buf = np.zeros((n_delay + 1, 4))
+        buf[:, 0] = p.m * p.g  # before the first command arrives: nominal hover
+        Ucmd = np.empty(4)
+        sm = np.empty(12)
+        turb = np.zeros(3)
+        Wr_p = 0.0
+    for k in range(n_steps + 1):
+        if frozen:
+            for c in range(4):
+                Ua[c] = 0.0
+        elif plant is None:
+            _smc_inputs(s, ref[k], gains[b], Wr, phi_b, p, U)
+            Wr = _rotor_map(U, p, Ua)
+        else:
+            if k % n_ctrl == 0:
+                tick = k // n_ctrl
+                if noisy:
+                    _measure(s, key, k, std, sm)
+                    _smc_inputs(sm, ref[k], gains[b], Wr, phi_b, p, U)
+                else:
+                    _smc_inputs(s, ref[k], gains[b], Wr, phi_b, p, U)
+                buf[tick % (n_delay + 1)] = U
+                Ucmd[:] = buf[(tick + 1) % (n_delay + 1)]
+                Wr = _rotor_map(Ucmd, p, Ua)
+                if not lag:
+                    for c in range(3):
+                        Ua[c] = Ua[c] * kf_ratio
+                    Ua[3] = Ua[3] * km_ratio
+                    Wr_p = Wr
+            if lag:
+                Wr_p = _rotor_lag(Ucmd, p, om, decay, pv.Kf, pv.Km, Ua)
+        yk[0] = s[5]
+        yk[1] = s[0]
+        yk[2] = s[1]
+        yk[3] = s[2]
+        if record:
+            for c in range(4):
+                y[b, k, c] = yk[c]
+                u[b, k, c] = Ua[c]
+        if stats:
+            for c in range(4):
+                ybuf[k, c] = yk[c]
+                e = yk[c] - ref[k, c, 0]
+                sq_e[c] += e * e
+                if k < n_steps:  # left Riemann sums
+                    abs_e[c] += abs(e)
+                    ua_sum[c] += abs(Ua[c])
+        if frozen or k == n_steps:
+            continue
+        if plant is None:
+            ok = _advance(s, Ua, Wr, p, dt, use_rk4, work)
+        elif cdm > 0.0:
+            wx, wy, wz = _wind(k * dt, k, key, wpar, turb, dt)
+            ok = _advance(s, Ua, Wr_p, pv, dt, use_rk4, work, (cdm, wx, wy, wz))
+        else:
+            ok = _advance(s, Ua, Wr_p, pv, dt, use_rk4, work)
+        if not ok:
+            frozen = True
+            div_step[b] = k + 1
+    if stats:
+        _flight_stats(ybuf, ref, ua_sum, abs_e, sq_e, rate_dt, dt, hold, rise_fraction,
+                      f_stats[b], i_stats[b])
+
+
+# The ideal plant's loop is inlined into the parallel loop (as fast as before the plant
+# existed); the real plant's is called (numba's parfors cannot lower its Vehicle rows).
+_fly_one_inline = numba.njit(cache=True, error_model="numpy", inline="always")(_fly_one)
+_fly_one_call = numba.njit(cache=True, error_model="numpy")(_fly_one)
+
+
 @numba.njit(parallel=True, cache=True, error_model="numpy")
 def _fly_kernel(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record, y, u, div_step,
-                stats, rate_dt, hold, rise_fraction, f_stats, i_stats):
+                stats, rate_dt, hold, rise_fraction, f_stats, i_stats, plant=None, ext=None,
+                keys=None, std=None, n_ctrl=1, n_delay=0):
+    """The flight loop of both :func:`fly` and :func:`fly_stats` (numba engine).
+
+    ``plant`` is :attr:`Plant.vehicles` and ``ext .. n_delay`` the rest of
+    :meth:`Plant.kernel_args`; ``plant=None`` compiles the ideal-plant loop, in which
+    none of the realism exists."""
     for b in numba.prange(gains.shape[0]):
-        s = x0[b].copy()
-        ref = table[group[b]]
-        U = np.empty(4)
-        Ua = np.zeros(4)
-        work = np.empty((6, 12))
-        yk = np.empty(4)
-        abs_e = np.zeros(4)
-        sq_e = np.zeros(4)
-        ua_sum = np.zeros(4)
-        ybuf = np.empty((n_steps + 1 if stats else 0, 4))
-        Wr = 0.0  # hover: all rotors equal
-        frozen = False
-        div_step[b] = -1
-        for k in range(n_steps + 1):
-            if frozen:
-                for c in range(4):
-                    Ua[c] = 0.0
-            else:
-                _smc_inputs(s, ref[k], gains[b], Wr, phi_b, p, U)
-                Wr = _rotor_map(U, p, Ua)
-            yk[0] = s[5]
-            yk[1] = s[0]
-            yk[2] = s[1]
-            yk[3] = s[2]
-            if record:
-                for c in range(4):
-                    y[b, k, c] = yk[c]
-                    u[b, k, c] = Ua[c]
-            if stats:
-                for c in range(4):
-                    ybuf[k, c] = yk[c]
-                    e = yk[c] - ref[k, c, 0]
-                    sq_e[c] += e * e
-                    if k < n_steps:  # left Riemann sums
-                        abs_e[c] += abs(e)
-                        ua_sum[c] += abs(Ua[c])
-            if frozen or k == n_steps:
-                continue
-            if not _advance(s, Ua, Wr, p, dt, use_rk4, work):
-                frozen = True
-                div_step[b] = k + 1
-        if stats:
-            _flight_stats(ybuf, ref, ua_sum, abs_e, sq_e, rate_dt, dt, hold, rise_fraction,
-                          f_stats[b], i_stats[b])
+        if plant is None:
+            _fly_one_inline(b, gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record,
+                            y, u, div_step, stats, rate_dt, hold, rise_fraction, f_stats,
+                            i_stats)
+        else:
+            _fly_one_call(b, gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record,
+                          y, u, div_step, stats, rate_dt, hold, rise_fraction, f_stats,
+                          i_stats, plant, ext, keys, std, n_ctrl, n_delay)
 
 
-def _fly_reference(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, y, u, div_step):
+def _fly_reference(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, y, u, div_step,
+                   plant=None):
     B = gains.shape[0]
     s = x0.copy()
     U = np.empty((B, 4))
@@ -234,24 +316,136 @@ def _fly_reference(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, y, u
     Wr = np.zeros(B)
     frozen = np.zeros(B, dtype=bool)
     div_step[:] = -1
+    if plant is not None:
+        rows, ext, keys, std, n_ctrl, n_delay = plant
+        pv = Vehicle(*rows.T)  # every field (B,): the model's functions are pointwise
+        decay, cdm, wpar = ext[:, 0], ext[:, 3], ext[:, 4:]
+        ratio = ext[:, [1, 1, 1, 2]]
+        lag = decay > 0.0
+        om = np.repeat(np.sqrt(pv.m * pv.g / (4.0 * pv.Kf))[:, None], 4, axis=1)
+        buf = np.zeros((n_delay + 1, B, 4))
+        buf[:, :, 0] = p.m * p.g
+        Ucmd, Uc, Ul = np.empty((B, 4)), np.empty((B, 4)), np.empty((B, 4))
+        sm = np.empty((B, 12))
+        turb = np.zeros((B, 3))
+        Wr_p = np.zeros(B)
     for k in range(n_steps + 1):
-        model.smc_inputs(s, table[group, k], gains, Wr, phi_b, p, U)
-        Wr_new = model.rotor_map(U, p, Ua)
-        Wr = np.where(frozen, Wr, Wr_new)
+        if plant is None:
+            model.smc_inputs(s, table[group, k], gains, Wr, phi_b, p, U)
+            Wr_new = model.rotor_map(U, p, Ua)
+            Wr = np.where(frozen, Wr, Wr_new)
+        else:
+            if k % n_ctrl == 0:
+                tick = k // n_ctrl
+                model.measure(s, keys, k, std, sm)
+                model.smc_inputs(sm, table[group, k], gains, Wr, phi_b, p, U)
+                buf[tick % (n_delay + 1)] = U
+                Ucmd[:] = buf[(tick + 1) % (n_delay + 1)]
+                Wr_new = model.rotor_map(Ucmd, p, Uc)
+                Wr = np.where(frozen, Wr, Wr_new)
+                Uc *= ratio
+            Wr_lag = model.rotor_lag(Ucmd, p, om, decay, pv.Kf, pv.Km, Ul)
+            Ua[:] = np.where(lag[:, None], Ul, Uc)
+            Wr_p = np.where(frozen, Wr_p, np.where(lag, Wr_lag, Wr))
         Ua[frozen] = 0.0
         y[:, k] = s[:, [5, 0, 1, 2]]
         u[:, k] = Ua
         if k == n_steps:
             break
         old = s.copy()
-        if use_rk4:
-            model.rk4_step(s, Ua, Wr, p, dt, k1, k2, k3, k4, tmp)
+        if plant is None:
+            step_p, step_Wr, drag = p, Wr, None
         else:
-            model.euler_step(s, Ua, Wr, p, dt, k1)
+            step_p, step_Wr = pv, Wr_p
+            drag = (cdm, *model.wind(k * dt, k, keys, wpar, turb, dt))
+        if use_rk4:
+            model.rk4_step(s, Ua, step_Wr, step_p, dt, k1, k2, k3, k4, tmp, drag)
+        else:
+            model.euler_step(s, Ua, step_Wr, step_p, dt, k1, drag)
         bad = model.diverged(s) & ~frozen
         div_step[bad] = k + 1
         frozen |= bad
         s[frozen] = old[frozen]
+
+
+@dataclass(frozen=True)
+class Plant:
+    """The real plant of every vehicle of a batch, when it is not the controller's
+    nominal, ideal one (docs/model.md, "Plant realism"). B rows, one per vehicle.
+
+    Attributes
+    ----------
+    vehicles : (B, 18)
+        Each plant's :class:`Vehicle` fields, in field order (the controller keeps
+        the nominal vehicle passed to :func:`fly`).
+    tau_motor : (B,)
+        Rotor-speed time constant, s; 0 = the rotors reach their command at once.
+    drag : (B,)
+        Linear drag coefficient ``c_d``, N s/m: the wind force is ``c_d (w - v)``;
+        0 = no wind.
+    wind : (B, 10)
+        Constant wind (3, m/s), 1-cos gust amplitude (3, m/s), gust start and
+        duration (s), turbulence standard deviation (m/s) and time constant (s).
+    noise_key : (B,) uint64
+        Key of the vehicle's counter-based noise (measurement and turbulence).
+    noise_std : (4,)
+        Measurement noise standard deviations: attitude (rad), angular rates
+        (rad/s), altitude (m), climb rate (m/s).
+    control_every : int
+        The controller runs every ``control_every`` steps (``control_dt / dt``).
+    delay : int
+        Its command reaches the rotors ``delay`` control periods later.
+    """
+
+    vehicles: np.ndarray
+    tau_motor: np.ndarray
+    drag: np.ndarray
+    wind: np.ndarray
+    noise_key: np.ndarray
+    noise_std: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    control_every: int = 1
+    delay: int = 0
+
+    def take(self, index: np.ndarray) -> Plant:
+        """The plants of the vehicles ``index`` (e.g. members repeated over a batch)."""
+        return replace(self, vehicles=self.vehicles[index], tau_motor=self.tau_motor[index],
+                       drag=self.drag[index], wind=self.wind[index],
+                       noise_key=self.noise_key[index])
+
+    def kernel_args(self, controller: Vehicle, dt: float) -> tuple:
+        """The ``plant`` tuple of the engines: ``(vehicles, ext, keys, std, every, delay)``."""
+        rows = np.ascontiguousarray(self.vehicles, dtype=np.float64)
+        tau = np.asarray(self.tau_motor, dtype=np.float64)
+        with np.errstate(divide="ignore"):
+            decay = np.where(tau > 0.0, np.exp(-dt / np.where(tau > 0.0, tau, 1.0)), 0.0)
+        ext = np.column_stack([
+            decay, rows[:, 7] / controller.Kf, rows[:, 8] / controller.Km,
+            np.asarray(self.drag, dtype=np.float64) / rows[:, 0],
+            np.asarray(self.wind, dtype=np.float64)])
+        return (rows, np.ascontiguousarray(ext),
+                np.ascontiguousarray(self.noise_key, dtype=np.uint64),
+                np.ascontiguousarray(self.noise_std, dtype=np.float64),
+                int(self.control_every), int(self.delay))
+
+
+def nominal_plant(vehicle: Vehicle, n: int) -> Plant:
+    """``n`` plants equal to ``vehicle``: no lag, no wind, no noise, control every step."""
+    wind = np.zeros((n, 10))
+    wind[:, 7] = wind[:, 9] = 1.0  # gust duration, turbulence time constant (unused)
+    return Plant(vehicles=np.tile(np.array(vehicle, dtype=np.float64), (n, 1)),
+                 tau_motor=np.zeros(n), drag=np.zeros(n), wind=wind,
+                 noise_key=np.zeros(n, dtype=np.uint64))
+
+
+def _plant_args(plant: Plant | None, vehicle: Vehicle, dt: float, B: int) -> tuple:
+    """The engines' plant arguments (``()`` for the ideal plant), checked against the batch."""
+    if plant is None:
+        return ()
+    if plant.vehicles.shape != (B, len(Vehicle._fields)):
+        raise ValueError(f"plant has {plant.vehicles.shape[0]} rows for {B} vehicles")
+    if plant.control_every < 1 or plant.delay < 0:
+        raise ValueError("plant.control_every must be >= 1 and plant.delay >= 0")
+    return plant.kernel_args(vehicle, float(dt))
 
 
 def n_steps_for(t_f: float, dt: float) -> int:
@@ -282,6 +476,7 @@ def fly(
     integrator: Integrator = "rk4",
     boundary_layer: float = 0.0,
     engine: Engine = "numba",
+    plant: Plant | None = None,
 ) -> FlightResult:
     """Fly a batch of SMC-controlled vehicles through their reference signals.
 
@@ -303,9 +498,12 @@ def fly(
     boundary_layer : float
         0 for ``sgn`` (the thesis); > 0 for ``sat(s / boundary_layer)``.
     engine : "numba" (compiled, parallel over the batch) or "numpy" (reference).
+    plant : Plant, optional
+        Each vehicle's real plant (B rows); ``None``: the controller's own ideal vehicle.
     """
     gains, table, group, x0 = _batch(gains, table, group, x0)
     B = gains.shape[0]
+    pargs = _plant_args(plant, vehicle, dt, B)
     n_steps = table.shape[1] - 1
     y = np.empty((B, n_steps + 1, 4))
     u = np.empty((B, n_steps + 1, 4))
@@ -314,9 +512,9 @@ def fly(
             float(boundary_layer))
     if engine == "numba":
         _fly_kernel(*args, True, y, u, div_step, False, 0.0, 0.0, 0.0,
-                    np.empty((B, 0, 4)), np.empty((B, 0, 4), dtype=np.int64))
+                    np.empty((B, 0, 4)), np.empty((B, 0, 4), dtype=np.int64), *pargs)
     else:
-        _fly_reference(*args, y, u, div_step)
+        _fly_reference(*args, y, u, div_step, pargs or None)
     time = np.arange(n_steps + 1) * float(dt)
     return FlightResult(time=time, y=y.transpose(1, 0, 2), u=u.transpose(1, 0, 2),
                         diverged_step=div_step)
@@ -376,16 +574,18 @@ def fly_stats(
     integrator: Integrator = "rk4",
     boundary_layer: float = 0.0,
     record: bool = False,
+    plant: Plant | None = None,
 ) -> tuple[FlightStats, FlightResult | None]:
     """Fly like :func:`fly` (numba engine) and accumulate :class:`FlightStats` in flight.
 
     Nothing of size ``(T, B, 4)`` is stored unless ``record`` is true, in which
     case the recorded :class:`FlightResult` is returned too (else None).
     ``steady_rate`` (1/s), ``steady_hold`` (s) and ``rise_fraction`` define
-    ``k_ss``, ``settled`` and ``k_rise``.
+    ``k_ss``, ``settled`` and ``k_rise``; ``plant`` as in :func:`fly`.
     """
     gains, table, group, x0 = _batch(gains, table, group, x0)
     B = gains.shape[0]
+    pargs = _plant_args(plant, vehicle, dt, B)
     n_steps = table.shape[1] - 1
     T = n_steps + 1 if record else 0
     y = np.empty((B, T, 4))
@@ -395,7 +595,7 @@ def fly_stats(
     i_stats = np.empty((B, 3, 4), dtype=np.int64)
     _fly_kernel(gains, table, group, x0, vehicle, float(dt), n_steps, integrator == "rk4",
                 float(boundary_layer), record, y, u, div_step, True, steady_rate * dt,
-                float(steady_hold), float(rise_fraction), f_stats, i_stats)
+                float(steady_hold), float(rise_fraction), f_stats, i_stats, *pargs)
     stats = FlightStats(
         abs_error=f_stats[:, 0], sq_error=f_stats[:, 1], abs_input=f_stats[:, 2],
         y_ss=f_stats[:, 3], y_d_final=f_stats[:, 4], k_ss=i_stats[:, 0],

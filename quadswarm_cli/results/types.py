@@ -210,6 +210,11 @@ class TuneResult(Result):
     ``best_gains (8,)`` and ``best_cost`` (:class:`Cost`) of the winner,
     ``best_response`` its flights, ``history`` (:class:`History`), ``thesis``
     (:class:`ThesisComparison`, when the run's setup matches a thesis table).
+    A run against an ensemble also has ``ensemble``
+    (:class:`~quadswarm_cli.tuning.ensemble.Ensemble`: the seed and every member's
+    sampled plant) and ``member_cost (M,)``, the winner's J on each member (its
+    ``best_cost`` is then their aggregate, with the terms averaged over members,
+    and ``best_response`` its flights on member 0).
     A partial result (a checkpoint) has no winner yet but ``checkpoint`` (the
     optimizer's arrays) and ``rng_state``.
     """
@@ -222,6 +227,8 @@ class TuneResult(Result):
     best_cost: Cost | None = None
     best_response: dict[str, Response] = field(default_factory=dict)
     thesis: ThesisComparison | None = None
+    ensemble: Any = None
+    member_cost: np.ndarray | None = None
     evaluations: int = 0
     simulations: int = 0
     sessions: int = 1

@@ -19,7 +19,7 @@ Definitions (docs/model.md section 3; choices where the thesis is silent):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -29,11 +29,13 @@ from quadswarm_cli.flight.simulate import (
     Engine,
     FlightResult,
     Integrator,
+    Plant,
     fly,
     fly_stats,
     n_steps_for,
 )
 from quadswarm_cli.tuning import defaults
+from quadswarm_cli.tuning.ensemble import Ensemble, aggregate
 
 TERMS: tuple[str, ...] = ("tau", "E", "T", "W", "V")
 #: ``tau`` is the first time the step response reaches this fraction of ``y_ss``.
@@ -52,6 +54,10 @@ class FlightSetup:
     mode: Mode = "coupled"
     signals: SignalSpec = field(default_factory=SignalSpec)
     engine: Engine = "numba"
+    #: fly every gain set on these sampled plants (``None``: the nominal one)
+    ensemble: Ensemble | None = None
+    #: one real plant per gain set (what the ensemble expands to; ``None``: nominal)
+    plant: Plant | None = None
 
     @property
     def time(self) -> np.ndarray:
@@ -70,6 +76,10 @@ class CostSettings:
     steady_hold: float = 0.5
     tau_penalty: float = 20.0
     divergence_penalty: float = 1.0e6
+    #: J over an ensemble's members (:func:`quadswarm_cli.tuning.ensemble.aggregate`)
+    aggregate: str = "mean"
+    aggregate_k: float = 1.0
+    cvar_alpha: float = 0.2
 
 
 @dataclass(frozen=True)
@@ -87,6 +97,12 @@ class Evaluation:
     simulations : int  flights run (N x 2 coupled, N x 8 decoupled, N x 1 or 4 mse).
     responses : dict test -> (time (T,), y (T, N, 4), u (T, N, 4), y_d (T, 1, 4)), only
         when asked for; in decoupled mode column c comes from the flight commanding c.
+        Over an ensemble: ``(T, N * M, 4)``, column ``j * M + m`` gain set j on member m.
+    members : Evaluation or None
+        Over an ensemble of M plants: the evaluation of every (gain set, member) pair,
+        ``N * M`` rows, row ``j * M + m``. Then ``total`` is the aggregate of the
+        members' J, ``terms``/``weighted`` their means over the members, ``settled``
+        true where every member settled and ``diverged`` where any diverged.
     """
 
     total: np.ndarray
@@ -96,6 +112,14 @@ class Evaluation:
     diverged: np.ndarray
     simulations: int
     responses: dict[str, tuple[np.ndarray, ...]] = field(default_factory=dict)
+    members: Evaluation | None = None
+
+    @property
+    def member_total(self) -> np.ndarray | None:
+        """(N, M) every member's J, or ``None`` without an ensemble."""
+        if self.members is None:
+            return None
+        return self.members.total.reshape(self.total.shape[0], -1)
 
 
 def steady_state(y: np.ndarray, dt: float, rate: float, hold: float):
@@ -149,6 +173,37 @@ def _flight_plan(gains: np.ndarray, setup: FlightSetup, tests: tuple[str, ...]):
     return np.tile(gains, (len(sets), 1)), table, group, sets
 
 
+def _plant_of_flights(setup: FlightSetup, n: int, groups: int) -> Plant | None:
+    """The plant of every flight of :func:`_flight_plan` (gain set j's, in every group)."""
+    if setup.plant is None:
+        return None
+    return setup.plant.take(np.tile(np.arange(n), groups))
+
+
+def _over_ensemble(gains, setup: FlightSetup, cost: CostSettings, responses: bool,
+                   evaluate_flat) -> Evaluation:
+    """Fly N gain sets on the M members of ``setup.ensemble`` in one batch (gain set j
+    on member m is row ``j * M + m``) and aggregate their costs per gain set."""
+    gains = np.atleast_2d(np.asarray(gains, dtype=np.float64))
+    n, m = gains.shape[0], setup.ensemble.members
+    plant = setup.ensemble.plant(setup.vehicle, setup.dt)
+    flat = evaluate_flat(np.repeat(gains, m, axis=0),
+                         replace(setup, ensemble=None, plant=plant.take(np.tile(np.arange(m), n))),
+                         cost, responses)
+    costs = flat.total.reshape(n, m)
+
+    def mean(a):
+        return a.reshape(n, m, *a.shape[1:]).mean(axis=1)
+
+    return Evaluation(
+        total=aggregate(costs, cost.aggregate, cost.aggregate_k, cost.cvar_alpha),
+        terms={k: mean(v) for k, v in flat.terms.items()},
+        weighted={k: mean(v) for k, v in flat.weighted.items()},
+        settled=flat.settled.reshape(n, m, 4).all(axis=1),
+        diverged=flat.diverged.reshape(n, m).any(axis=1),
+        simulations=flat.simulations, responses=flat.responses, members=flat)
+
+
 def _groups(sets, test: str) -> list[int]:
     """For each channel, the signal set of ``test`` that commands it."""
     return [next(g for g, (t, active) in enumerate(sets) if t == test and active[c])
@@ -196,13 +251,16 @@ def evaluate_reference(
 
     The definition the fused kernel is held to (a test); also the ``numpy`` engine.
     """
+    if setup.ensemble is not None:
+        return _over_ensemble(gains, setup, cost, responses, evaluate_reference)
     gains = np.atleast_2d(np.asarray(gains, dtype=np.float64))
     n = gains.shape[0]
     dt = setup.dt
     tests = _tests(cost, responses)
     tiled, table, group, sets = _flight_plan(gains, setup, tests)
     result = fly(tiled, table, group, setup.vehicle, dt=dt, integrator=setup.integrator,
-                 boundary_layer=setup.boundary_layer, engine=setup.engine)
+                 boundary_layer=setup.boundary_layer, engine=setup.engine,
+                 plant=_plant_of_flights(setup, n, len(sets)))
     y, u, yd = _per_channel(result, table, sets, "step", n)
     kept = {"step": (result.time, y, u, yd)}
     if "sine" in tests:
@@ -226,7 +284,9 @@ def evaluate_reference(
 def evaluate(
     gains: np.ndarray, setup: FlightSetup, cost: CostSettings, responses: bool = False
 ) -> Evaluation:
-    """Cost (3.3) (``cost.kind == "full"``) or (3.5) (``"mse"``) of gain sets ``(N, 8)``.
+    """Cost (3.3) (``cost.kind == "full"``) or (3.5) (``"mse"``) of gain sets ``(N, 8)``,
+    aggregated over ``setup.ensemble``'s members when there is one (one kernel call
+    flies gain sets x members x test signals).
 
     The cost flies only what it needs (the mse cost: the step test alone);
     ``responses=True`` flies both tests and returns them. With the numba engine
@@ -236,6 +296,8 @@ def evaluate(
     """
     if setup.engine != "numba":
         return evaluate_reference(gains, setup, cost, responses)
+    if setup.ensemble is not None:
+        return _over_ensemble(gains, setup, cost, responses, evaluate)
     gains = np.atleast_2d(np.asarray(gains, dtype=np.float64))
     n = gains.shape[0]
     dt = setup.dt
@@ -244,6 +306,7 @@ def evaluate(
         tiled, table, group, setup.vehicle, steady_rate=cost.steady_rate,
         steady_hold=cost.steady_hold, rise_fraction=RISE_FRACTION, dt=dt,
         integrator=setup.integrator, boundary_layer=setup.boundary_layer, record=responses,
+        plant=_plant_of_flights(setup, n, len(sets)),
     )
 
     def per_channel(a: np.ndarray, test: str) -> np.ndarray:
