@@ -18,7 +18,7 @@ from pydantic import BaseModel
 from quadswarm_cli.config.loader import apply_overrides, load, validate
 from quadswarm_cli.config.shipped import resolve
 from quadswarm_cli.errors import ConfigError
-from quadswarm_cli.results import Result, SimulateResult, SwarmResult, TuneResult
+from quadswarm_cli.results import EvaluateResult, Result, SimulateResult, SwarmResult, TuneResult
 from quadswarm_cli.results import open_result as _open_result
 from quadswarm_cli.runners.flight_test import simulate as _simulate
 from quadswarm_cli.runners.swarm import ProgressCallback
@@ -26,7 +26,7 @@ from quadswarm_cli.runners.swarm import swarm as _swarm
 from quadswarm_cli.runners.tune import StepCallback
 from quadswarm_cli.runners.tune import tune as _tune
 
-__all__ = ["load_config", "open_result", "simulate", "swarm", "tune"]
+__all__ = ["evaluate", "load_config", "open_result", "simulate", "swarm", "tune"]
 
 
 def load_config(source: str | Path | Mapping[str, Any] | BaseModel,
@@ -76,6 +76,22 @@ def tune(config: Any, *, checkpoint: str | Path | None = None, resume: bool = Fa
 def swarm(config: Any, *, progress: ProgressCallback | None = None) -> SwarmResult:
     """Run a ``kind: swarm`` config: simulate, measure, check ``expect:``."""
     return _swarm(_config(config, "swarm"), progress)
+
+
+def evaluate(sources: str | Sequence[str], ensemble: str | Path | Mapping[str, Any], *,
+             set: Sequence[str] | None = None) -> EvaluateResult:  # noqa: A002 - as --set
+    """Fly gain sets on a held-out ensemble and summarise their costs per gain set.
+
+    ``sources``: tune files (``.h5``, their winners), ``kind: simulate`` configs, or
+    ``"thesis:3.1"``, ``"thesis:3.2"``, ``"thesis:3.3"`` (a thesis table's gain
+    sets). ``ensemble``: a YAML file with an ``ensemble:`` section (and optionally
+    ``cost:`` keys such as ``aggregate`` and ``cvar_alpha``), or its content;
+    ``set`` overrides its keys (``"ensemble.members=8"``).
+    """
+    from quadswarm_cli.runners.evaluate import evaluate as _evaluate
+
+    return _evaluate([sources] if isinstance(sources, (str, Path)) else list(sources),
+                     ensemble, set)
 
 
 def open_result(path: str | Path, *, partial: bool = False) -> Result:

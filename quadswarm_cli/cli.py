@@ -245,6 +245,48 @@ def tune(
 
 @app.command()
 @reports_errors
+def evaluate(
+    sources: Annotated[list[str], typer.Argument(
+        help="Tune files (.h5), simulate configs, or thesis:3.1 | thesis:3.2 | thesis:3.3.",
+        show_default=False)],
+    ensemble: Annotated[Path, typer.Option(
+        "--ensemble", help="YAML with an 'ensemble:' section (e.g. "
+        "configs/ensembles/heldout.yaml).", show_default=False)],
+    set_: SetOpt = None,
+    out: Annotated[Path, typer.Option(
+        "--out", help="Directory for evaluate.h5, evaluate.md, evaluate.csv and "
+        "envelopes.png.")] = Path("results/evaluate"),
+    quiet: QuietOpt = False,
+    json_: JsonOpt = False,
+) -> None:
+    """Fly gain sets on a held-out ensemble: J median, p90, CVaR, worst; diverged and
+    unsettled fractions; step-response envelopes.
+
+    Example: quadswarm evaluate thesis:3.1 results/pso_30x100.h5 --ensemble
+    configs/ensembles/heldout.yaml --set ensemble.members=8
+    """
+    from quadswarm_cli import api
+    from quadswarm_cli.results.outputs import write_file
+    from quadswarm_cli.runners.evaluate import csv_text, markdown
+
+    with output_guard(out / "evaluate.h5"):
+        result = api.evaluate(sources, ensemble, set=set_)
+        result.save(out / "evaluate.h5")
+        write_file(out / "evaluate.md", markdown(result))
+        write_file(out / "evaluate.csv", csv_text(result))
+        result.plot(out)
+    if json_:
+        emit({"kind": "evaluate", "output": out / "evaluate.h5",
+              "elapsed_s": result.elapsed_s, "members": result.ensemble.members,
+              "gain_sets": result.rows()})
+        return
+    con = console(quiet)
+    con.print(markdown(result), markup=False, highlight=False)
+    con.print(f"wrote {out}/evaluate.h5, .md, .csv, envelopes.png ({result.elapsed_s:.1f} s)")
+
+
+@app.command()
+@reports_errors
 def tables(
     results_dir: Annotated[Path, typer.Argument(help="Where the tune files are.")] = Path(
         "results"),

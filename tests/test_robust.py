@@ -194,3 +194,58 @@ def test_a_tune_file_records_the_ensemble_and_the_winners_member_costs(tmp_path)
     assert back.ensemble.seed == cfg.ensemble.seed
     np.testing.assert_array_equal(back.ensemble.values, setup.ensemble.values)
     np.testing.assert_array_equal(back.ensemble.noise_key, setup.ensemble.noise_key)
+
+
+def _small_ensemble(tmp_path):
+    path = tmp_path / "ens.yaml"
+    path.write_text("ensemble:\n  members: 3\n  seed: 4\n  vehicle: {m: {rel: 0.1}}\n"
+                    "  noise: {rate: 0.002}\ncost: {cvar_alpha: 0.34}\n")
+    return path
+
+
+def test_evaluate_summarises_every_gain_set_over_the_members(tmp_path):
+    r = qs.evaluate(["thesis:3.1"], _small_ensemble(tmp_path))
+    assert r.labels[0].startswith("thesis 3.1") and r.member_cost.shape == (3, 3)
+    # the members' costs are the ensemble cost's, and the statistics are theirs
+    cfg = qs.load_config({"kind": "simulate", "gains": dict(zip(
+        ("k_z", "k_phi", "k_theta", "k_psi", "c_z", "c_phi", "c_theta", "c_psi"),
+        r.gains[2], strict=True)), "ensemble": {"members": 3, "seed": 4,
+        "vehicle": {"m": {"rel": 0.1}}, "noise": {"rate": 0.002}}})
+    ev = evaluate(r.gains[2][None], flight_setup_of(cfg), cost_of(cfg.cost))
+    np.testing.assert_array_equal(r.member_cost[2], ev.member_total[0])
+    c = r.member_cost
+    np.testing.assert_array_equal(r.J[:, 0], np.median(c, axis=1))
+    np.testing.assert_array_equal(r.J[:, 2], np.sort(c, axis=1)[:, -2:].mean(axis=1))
+    np.testing.assert_array_equal(r.J[:, 3], c.max(axis=1))
+    env = r.envelope
+    assert (env[:, 0] <= env[:, 1]).all() and (env[:, 1] <= env[:, 2]).all()
+    back = qs.open_result(r.save(tmp_path / "e.h5"))
+    np.testing.assert_array_equal(back.envelope, r.envelope)
+    np.testing.assert_array_equal(back.terms["tau"], r.terms["tau"])
+    assert back.labels == r.labels
+    pytest.importorskip("xarray")
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        tree = back.to_xarray()
+    assert tree["envelope"].dims == ("gain_set", "percentile", "time", "channel")
+    assert tree["ensemble"]["m"].attrs["units"] == "kg"
+
+
+def test_the_evaluate_command_writes_the_report_and_refuses_a_bad_source(runner, tmp_path):
+    ens = _small_ensemble(tmp_path)
+    out = tmp_path / "ev"
+    r = invoke(runner, "evaluate", "thesis:3.3", "--ensemble", ens, "--out", out,
+               "--set", "ensemble.members=2")
+    assert r.exit_code == 0, r.stderr
+    assert {p.name for p in out.iterdir()} >= {"evaluate.h5", "evaluate.md", "evaluate.csv",
+                                              "envelopes.png"}
+    assert "thesis 3.3 N=30 kf=100" in (out / "evaluate.md").read_text()
+    assert qs.open_result(out / "evaluate.h5").member_cost.shape == (3, 2)
+    bad = invoke(runner, "evaluate", "thesis:9.9", "--ensemble", ens, "--out", tmp_path / "b")
+    assert bad.exit_code == 2 and "thesis:3.1" in bad.stderr
+    bad = invoke(runner, "evaluate", "thesis:3.1", "--ensemble", ens, "--out", tmp_path / "b",
+                 "--set", "ensemble.members=0")
+    assert bad.exit_code == 2 and "ensemble.members" in bad.stderr
+    assert not (tmp_path / "b" / "evaluate.h5").exists()

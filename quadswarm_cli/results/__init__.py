@@ -21,12 +21,13 @@ import h5py
 
 from quadswarm_cli import __version__
 from quadswarm_cli.errors import ResultFileError
-from quadswarm_cli.results import schema, simulate_file, swarm_file, tune_file
+from quadswarm_cli.results import evaluate_file, schema, simulate_file, swarm_file, tune_file
 from quadswarm_cli.results.hdf5 import FILE_KINDS, atomic_h5, now_iso, open_h5
 from quadswarm_cli.results.outputs import write_file
 from quadswarm_cli.results.types import (
     Check,
     Cost,
+    EvaluateResult,
     History,
     Response,
     Result,
@@ -37,14 +38,16 @@ from quadswarm_cli.results.types import (
 )
 
 __all__ = [
-    "Check", "Cost", "History", "Response", "Result", "SimulateResult", "SwarmResult",
+    "Check", "Cost", "EvaluateResult", "History", "Response", "Result", "SimulateResult",
+    "SwarmResult",
     "ThesisComparison", "TuneResult", "open_result", "read_header", "save", "stamp",
     "partial_path", "now_iso", "FILE_KINDS", "read_summary",
 ]
 
 partial_path = tune_file.partial_path
 
-_MODULES = {"simulate": simulate_file, "tune": tune_file, "swarm": swarm_file}
+_MODULES = {"simulate": simulate_file, "tune": tune_file, "swarm": swarm_file,
+            "evaluate": evaluate_file}
 #: root attributes every file has, read into :class:`Result`'s own fields
 _COMMON = ("kind", "schema_version", "config", "quadswarm_version", "created", "elapsed_s")
 

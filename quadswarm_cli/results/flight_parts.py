@@ -68,3 +68,34 @@ def read_responses(g: h5py.Group) -> dict[str, Response]:
         t for t in g if t not in ("step", "sine"))
     return {t: Response(g[t]["time"][...], g[t]["y"][...], g[t]["u"][...], g[t]["y_d"][...])
             for t in order}
+
+
+def write_ensemble(f: h5py.File, e) -> None:
+    """``/ensemble``: attributes ``seed``, ``control_dt`` (s), ``delay`` (control periods);
+    coordinates ``member`` (at the root) and ``noise_quantity``; one ``(member)``
+    dataset per sampled quantity with its units, ``noise_key``, ``noise_std``."""
+    from quadswarm_cli.tuning.ensemble import MEMBER_UNITS, NOISE_QUANTITIES, NOISE_UNITS
+
+    g = f.create_group("ensemble")
+    schema.write_attrs(g, {"seed": int(e.seed), "control_dt": float(e.control_dt),
+                           "delay": int(e.delay)})
+    schema.index(f, "member", e.members, "ensemble member")
+    schema.labels(g, "noise_quantity", NOISE_QUANTITIES, "measured quantity")
+    for name, units in MEMBER_UNITS.items():
+        schema.variable(g, name, e.column(name), ("member",), units, f"sampled {name}")
+    schema.variable(g, "noise_key", e.noise_key, ("member",), "1",
+                    "key of the member's counter-based noise")
+    schema.variable(g, "noise_std", e.noise_std, ("noise_quantity",), NOISE_UNITS,
+                    "measurement noise standard deviation")
+
+
+def read_ensemble(g: h5py.Group):
+    """The :class:`~quadswarm_cli.tuning.ensemble.Ensemble` of a ``/ensemble`` group."""
+    from quadswarm_cli.tuning.ensemble import MEMBER_FIELDS, Ensemble
+
+    a = schema.read_attrs(g)
+    return Ensemble(seed=int(a["seed"]),
+                    values=np.column_stack([g[k][...] for k in MEMBER_FIELDS]),
+                    noise_key=g["noise_key"][...].astype(np.uint64),
+                    noise_std=g["noise_std"][...], control_dt=float(a["control_dt"]),
+                    delay=int(a["delay"]))

@@ -22,7 +22,7 @@ from quadswarm_cli.errors import ResultFileError
 from quadswarm_cli.results import outputs
 
 #: the kinds of result file
-FILE_KINDS = ("simulate", "tune", "swarm")
+FILE_KINDS = ("simulate", "tune", "swarm", "evaluate")
 
 
 def now_iso() -> str:

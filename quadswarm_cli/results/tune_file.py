@@ -36,9 +36,11 @@ from quadswarm_cli.results import schema
 from quadswarm_cli.results.flight_parts import (
     GAIN_UNITS,
     read_cost,
+    read_ensemble,
     read_responses,
     root_labels,
     write_cost,
+    write_ensemble,
     write_responses,
 )
 from quadswarm_cli.results.types import History, ThesisComparison, TuneResult
@@ -86,7 +88,7 @@ def write(f: h5py.File, r: TuneResult) -> None:
     if r.thesis is not None:
         _write_thesis(f, r.thesis)
     if r.ensemble is not None:
-        _write_ensemble(f, r.ensemble)
+        write_ensemble(f, r.ensemble)
         if r.member_cost is not None and "best" in f:
             schema.variable(f["best"], "member_cost", r.member_cost, ("member",), "1",
                             "J of the best gains on each member")
@@ -111,33 +113,6 @@ def _write_thesis(f: h5py.File, t: ThesisComparison) -> None:
     schema.variable(g, "particles", t.particles, ("thesis_run",), "1", "thesis N")
     schema.variable(g, "steps", t.steps, ("thesis_run",), "1", "thesis kf")
     schema.variable(g, "hours", t.hours, ("thesis_run",), "h", "thesis wall time")
-
-
-def _write_ensemble(f: h5py.File, e) -> None:
-    from quadswarm_cli.tuning.ensemble import MEMBER_UNITS, NOISE_QUANTITIES, NOISE_UNITS
-
-    g = f.create_group("ensemble")
-    schema.write_attrs(g, {"seed": int(e.seed), "control_dt": float(e.control_dt),
-                           "delay": int(e.delay)})
-    schema.index(f, "member", e.members, "ensemble member")
-    schema.labels(g, "noise_quantity", NOISE_QUANTITIES, "measured quantity")
-    for name, units in MEMBER_UNITS.items():
-        schema.variable(g, name, e.column(name), ("member",), units, f"sampled {name}")
-    schema.variable(g, "noise_key", e.noise_key, ("member",), "1",
-                    "key of the member's counter-based noise")
-    schema.variable(g, "noise_std", e.noise_std, ("noise_quantity",), NOISE_UNITS,
-                    "measurement noise standard deviation")
-
-
-def _read_ensemble(g: h5py.Group):
-    from quadswarm_cli.tuning.ensemble import MEMBER_FIELDS, Ensemble
-
-    a = schema.read_attrs(g)
-    return Ensemble(seed=int(a["seed"]),
-                    values=np.column_stack([g[k][...] for k in MEMBER_FIELDS]),
-                    noise_key=g["noise_key"][...].astype(np.uint64),
-                    noise_std=g["noise_std"][...], control_dt=float(a["control_dt"]),
-                    delay=int(a["delay"]))
 
 
 def read(f: h5py.File, base: dict) -> TuneResult:
@@ -170,7 +145,7 @@ def read(f: h5py.File, base: dict) -> TuneResult:
         best_response=read_responses(best["response"]) if best is not None
         and "response" in best else {},
         thesis=thesis,
-        ensemble=_read_ensemble(f["ensemble"]) if "ensemble" in f else None,
+        ensemble=read_ensemble(f["ensemble"]) if "ensemble" in f else None,
         member_cost=best["member_cost"][...] if best is not None and "member_cost" in best
         else None,
         evaluations=int(a["evaluations"]), simulations=int(a["simulations"]),

@@ -317,5 +317,59 @@ class SwarmResult(Result):
         return int(self.node_position.shape[1])
 
 
+#: the J statistics of an evaluation, in order
+J_STATISTICS: tuple[str, ...] = ("median", "p90", "cvar", "worst")
+#: the percentiles (%) of the metrics and the step-response envelopes
+PERCENTILES: tuple[float, ...] = (5.0, 50.0, 95.0)
+
+
+@dataclass
+class EvaluateResult(Result):
+    """``quadswarm evaluate``: S gain sets flown on the M members of one ensemble.
+
+    ``labels`` (S,) where each gain set came from; ``gains (S, 8)``;
+    ``member_cost (S, M)`` every member's J; ``J (S, 4)`` its
+    :data:`J_STATISTICS` (median, 90th percentile, CVaR at ``cvar_alpha``, worst);
+    ``terms {term: (S, 3, 4)}`` each unweighted metric's :data:`PERCENTILES` over
+    the members per channel; ``diverged_fraction``, ``unsettled_fraction (S,)``
+    the fraction of members whose flights diverged or whose step response did not
+    settle on some channel; ``time (T,)``, ``envelope (S, 3, T, 4)`` the step
+    responses' percentiles over the members, ``y_d (T, 4)`` the step command;
+    ``ensemble`` (:class:`~quadswarm_cli.tuning.ensemble.Ensemble`).
+    """
+
+    kind: ClassVar[str] = "evaluate"
+    labels: list[str] = field(default_factory=list)
+    gains: np.ndarray = field(default_factory=lambda: np.zeros((0, 8)))
+    member_cost: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    J: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
+    cvar_alpha: float = 0.2
+    terms: dict[str, np.ndarray] = field(default_factory=dict)
+    diverged_fraction: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    unsettled_fraction: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    time: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    envelope: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 0, 4)))
+    y_d: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
+    ensemble: Any = None
+
+    def rows(self) -> list[dict[str, Any]]:
+        """One plain row per gain set: label, the J statistics, the fractions."""
+        return [{"gain_set": label, **{f"J_{k}": float(v) for k, v in
+                                       zip(J_STATISTICS, self.J[i], strict=True)},
+                 "diverged_fraction": float(self.diverged_fraction[i]),
+                 "unsettled_fraction": float(self.unsettled_fraction[i])}
+                for i, label in enumerate(self.labels)]
+
+    def plot(self, out_dir: str | Path | None = None, fmt: str = "png") -> dict[str, Figure]:
+        """``{"envelopes": Figure}``: the 5-95 % step-response envelopes per channel."""
+        from quadswarm_cli.report.envelopes import envelope_figure
+        from quadswarm_cli.report.plots import save_figures
+
+        figs = {"envelopes": envelope_figure(self.time, self.envelope, self.y_d, self.labels)}
+        if out_dir is not None:
+            save_figures(figs, Path(out_dir), fmt=fmt)
+        return figs
+
+
 RESULT_TYPES: dict[str, type[Result]] = {
-    t.kind: t for t in (SimulateResult, TuneResult, SwarmResult)}
+    t.kind: t for t in (SimulateResult, TuneResult, SwarmResult, EvaluateResult)}

@@ -1,0 +1,179 @@
+"""``quadswarm evaluate``: fly gain sets on a held-out ensemble, in memory.
+
+A *source* is a tune file (its winner, under its own config), a ``kind:
+simulate`` config (its gains and setup), or ``thesis:3.1``, ``thesis:3.2``,
+``thesis:3.3`` (the three gain sets of that thesis table, under the table's
+setup). Every gain set is flown on every member of the ensemble file's
+``ensemble:`` section (its ``cost:`` keys, e.g. ``aggregate``, ``cvar_alpha``,
+override the source's), in one kernel call per source.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from quadswarm_cli.config import budget
+from quadswarm_cli.config.experiments import SimulateConfig, cost_of, flight_setup_of
+from quadswarm_cli.config.loader import apply_overrides, read_yaml, validate
+from quadswarm_cli.config.shipped import resolve
+from quadswarm_cli.errors import ConfigError
+from quadswarm_cli.flight.params import GAIN_NAMES
+from quadswarm_cli.results import EvaluateResult, new_result_fields, open_result
+from quadswarm_cli.results.types import J_STATISTICS, PERCENTILES, TuneResult
+from quadswarm_cli.tuning import thesis
+from quadswarm_cli.tuning.cost import evaluate as evaluate_cost
+from quadswarm_cli.tuning.ensemble import aggregate
+
+#: the sections of a source's config that define how it is flown
+_SETUP_KEYS = ("vehicle", "simulation", "signals", "cost")
+#: what evaluate keeps of a thesis table: (signals.mode, cost.kind)
+_THESIS_SETUP = {"3.1": ("coupled", "full"), "3.2": ("decoupled", "full"),
+                 "3.3": ("coupled", "mse")}
+
+
+def _gains_dict(gains: Sequence[float]) -> dict[str, float]:
+    return {n: float(v) for n, v in zip(GAIN_NAMES, gains, strict=True)}
+
+
+def gain_sets_of(source: str) -> list[tuple[str, dict[str, Any]]]:
+    """``[(label, simulate config as data)]`` of one source."""
+    if source.startswith("thesis:"):
+        table = source.split(":", 1)[1]
+        if table not in _THESIS_SETUP:
+            raise ConfigError(f"{source!r}: no such thesis table; allowed: "
+                              f"{', '.join('thesis:' + t for t in _THESIS_SETUP)}")
+        mode, kind = _THESIS_SETUP[table]
+        return [(f"thesis {table} N={r.particles} kf={r.steps}",
+                 {"kind": "simulate", "signals": {"mode": mode}, "cost": {"kind": kind},
+                  "gains": _gains_dict(r.gains)}) for r in thesis.runs_of(table)]
+    path = Path(source)
+    if path.suffix in (".h5", ".hdf5"):
+        rec = open_result(path, ("tune",))
+        if not isinstance(rec, TuneResult) or rec.best_gains is None:
+            raise ConfigError(f"{path}: not a finished tune file")
+        cfg = rec.config
+        data = {k: cfg[k] for k in _SETUP_KEYS if k in cfg}
+        return [(f"{path.stem} (tuned)", {"kind": "simulate", **data,
+                                          "gains": _gains_dict(rec.best_gains)})]
+    data = read_yaml(resolve(source))
+    if not isinstance(data, dict) or data.get("kind") != "simulate":
+        raise ConfigError(f"{source}: a source is a tune file (.h5), a kind: simulate "
+                          "config or thesis:3.1|3.2|3.3", path="kind")
+    data = {k: data[k] for k in (*_SETUP_KEYS, "kind", "gains") if k in data}
+    return [(Path(source).stem, data)]
+
+
+def _ensemble_data(ensemble: str | Path | Mapping[str, Any]) -> tuple[dict, str | None]:
+    if isinstance(ensemble, Mapping):
+        data, where = dict(ensemble), None
+    else:
+        where = str(ensemble)
+        data = read_yaml(resolve(str(ensemble)))
+    if not isinstance(data, dict) or not isinstance(data.get("ensemble"), dict):
+        raise ConfigError(f"{where or 'ensemble'}: an ensemble file holds an 'ensemble:' "
+                          "mapping (and optionally 'cost:')", path="ensemble")
+    unknown = set(data) - {"ensemble", "cost"}
+    if unknown:
+        raise ConfigError(f"{where or 'ensemble'}: unknown top-level keys "
+                          f"{sorted(unknown)}; allowed: ensemble, cost",
+                          path=sorted(unknown)[0])
+    return data, where
+
+
+def evaluate(sources: Sequence[str], ensemble: str | Path | Mapping[str, Any],
+             overrides: Sequence[str] | None = None) -> EvaluateResult:
+    """Fly the gain sets of ``sources`` on the members of ``ensemble`` (a file or its
+    content); ``overrides`` are ``--set`` strings on the ensemble file's keys
+    (``ensemble.members=8``, ``cost.cvar_alpha=0.1``)."""
+    t0 = time.perf_counter()
+    ens, where = _ensemble_data(ensemble)
+    ens = apply_overrides(ens, list(overrides or []), where)
+    if not sources:
+        raise ConfigError("give at least one source (a tune file, a simulate config or "
+                          "thesis:3.1)")
+    flown = []
+    for source in sources:
+        for label, data in gain_sets_of(str(source)):
+            data = {**data, "ensemble": ens["ensemble"], "check_bounds": False,
+                    "cost": {**(data.get("cost") or {}), **(ens.get("cost") or {})}}
+            cfg = validate(data, where)
+            if not isinstance(cfg, SimulateConfig):
+                raise ConfigError(f"{label}: not a simulate config", path="kind")
+            budget.check(cfg)
+            flown.append((label, cfg))
+    first = flown[0][1]
+    for label, cfg in flown[1:]:
+        for key in ("simulation", "signals", "vehicle"):
+            if getattr(cfg, key) != getattr(first, key):
+                raise ConfigError(f"{label}: its {key} section differs from "
+                                  f"{flown[0][0]}'s; gain sets are compared under one "
+                                  "setup", path=key)
+        if cfg.cost.kind != first.cost.kind:
+            raise ConfigError(f"{label}: cost.kind {cfg.cost.kind} differs from "
+                              f"{flown[0][0]}'s {first.cost.kind}", path="cost.kind")
+    setup, cost = flight_setup_of(first), cost_of(first.cost)
+    gains = np.array([cfg.gains.as_tuple() for _, cfg in flown])
+    ev = evaluate_cost(gains, setup, cost, responses=True)
+    return summarize(ev, [label for label, _ in flown], gains, setup, cost,
+                     yaml.safe_dump({"sources": [str(s) for s in sources], **ens},
+                                    sort_keys=False),
+                     time.perf_counter() - t0)
+
+
+def summarize(ev, labels: list[str], gains: np.ndarray, setup, cost, config_yaml: str,
+              elapsed: float) -> EvaluateResult:
+    """The :class:`EvaluateResult` of an ensemble evaluation flown with responses."""
+    s, m = gains.shape[0], setup.ensemble.members
+    members = ev.members
+    costs = ev.member_total  # (S, M)
+    stats = np.column_stack([
+        np.median(costs, axis=1), np.percentile(costs, 90, axis=1),
+        aggregate(costs, "cvar", alpha=cost.cvar_alpha), costs.max(axis=1)])
+    assert stats.shape[1] == len(J_STATISTICS)
+    terms = {t: np.percentile(v.reshape(s, m, 4), PERCENTILES, axis=1).transpose(1, 0, 2)
+             for t, v in members.terms.items()}
+    t, y, _, yd = ev.responses["step"]
+    envelope = np.percentile(y.reshape(y.shape[0], s, m, 4), PERCENTILES, axis=2)
+    return EvaluateResult(
+        config_yaml=config_yaml, **{**new_result_fields(), "elapsed_s": elapsed},
+        labels=labels, gains=gains, member_cost=costs, J=stats,
+        cvar_alpha=cost.cvar_alpha, terms=terms,
+        diverged_fraction=members.diverged.reshape(s, m).mean(axis=1),
+        unsettled_fraction=(~members.settled).any(axis=1).reshape(s, m).mean(axis=1),
+        time=np.asarray(t), envelope=envelope.transpose(2, 0, 1, 3), y_d=yd[:, 0],
+        ensemble=setup.ensemble)
+
+
+def markdown(r: EvaluateResult) -> str:
+    """The per-gain-set table (J statistics, fractions) as Markdown."""
+    head = ["gain set", "J median", "J p90", f"J CVaR{r.cvar_alpha:g}", "J worst",
+            "diverged", "not settled"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for row in r.rows():
+        lines.append("| " + " | ".join([
+            row["gain_set"], *(f"{row['J_' + k]:.4g}" for k in J_STATISTICS),
+            f"{row['diverged_fraction']:.0%}", f"{row['unsettled_fraction']:.0%}"]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def csv_text(r: EvaluateResult) -> str:
+    """One CSV row per gain set: the J statistics, the fractions, each metric's
+    percentiles per channel (``<term>_<channel>_p<q>``)."""
+    from quadswarm_cli.flight.params import CHANNELS
+
+    cols = ["gain_set", *(f"J_{k}" for k in J_STATISTICS), "diverged_fraction",
+            "unsettled_fraction"]
+    cols += [f"{t}_{ch}_p{q:g}" for t in r.terms for q in PERCENTILES for ch in CHANNELS]
+    lines = [",".join(cols)]
+    for i, row in enumerate(r.rows()):
+        vals = [f'"{row["gain_set"]}"'] + [repr(row[c]) for c in cols[1:7]]
+        vals += [repr(float(r.terms[t][i, j, c])) for t in r.terms
+                 for j in range(len(PERCENTILES)) for c in range(4)]
+        lines.append(",".join(vals))
+    return "\n".join(lines) + "\n"
