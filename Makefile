@@ -33,6 +33,7 @@ nbclean:
 bench: install nbclean
 	$(BIN)/quadswarm bench flight
 	$(BIN)/quadswarm bench tune
+	$(BIN)/quadswarm bench robust
 	$(BIN)/quadswarm bench swarm
 	$(BIN)/quadswarm bench sweep
 

@@ -644,6 +644,27 @@ def bench_tune(
     console().print(f"wrote {path}")
 
 
+@bench_app.command("robust")
+@reports_errors
+def bench_robust(
+    repeats: Annotated[int, typer.Option(min=1, help="Timed runs (median).")] = 1,
+    out_dir: Annotated[Path, typer.Option(help="Where the JSON goes.")] = Path("results/bench"),
+) -> None:
+    """Robust tuning end to end: configs/robust_30x100.yaml (30 x 16 x 2 flights a step)."""
+    from quadswarm_cli.config.shipped import shipped
+    from quadswarm_cli.report.console import console, kv_table
+    from quadswarm_cli.runners.bench import bench_tune as run
+    from quadswarm_cli.runners.bench import write_bench
+
+    result = {**run(config=shipped("robust_30x100"), repeats=repeats), "benchmark": "robust",
+              "target_tune_wall_s": 120.0}
+    path = write_bench(result, out_dir)
+    shown = {k: (f"{v:,.3f}" if isinstance(v, float) else v) for k, v in result.items()
+             if not isinstance(v, (list, dict))}
+    console().print(kv_table(shown, title="bench robust"))
+    console().print(f"wrote {path}")
+
+
 @bench_app.command("swarm")
 @reports_errors
 def bench_swarm(
