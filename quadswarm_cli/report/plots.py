@@ -35,6 +35,7 @@ from quadswarm_cli.errors import ConfigError
 from quadswarm_cli.flight.params import GAIN_NAMES
 from quadswarm_cli.report import figures
 from quadswarm_cli.results import (
+    EvaluateResult,
     Response,
     Result,
     SimulateResult,
@@ -150,6 +151,8 @@ def figures_of_result(result: Result) -> Iterator[tuple[str, Figure]]:
         yield from _simulate_figures(result)
     elif isinstance(result, SwarmResult):
         yield from _swarm_figures(result)
+    elif isinstance(result, EvaluateResult):
+        yield from result.plot().items()
 
 
 def _config(r: Result) -> dict[str, Any]:
