@@ -29,7 +29,6 @@ Integrator = Literal["rk4", "euler"]
 
 _jit = numba.njit(cache=True, error_model="numpy", inline="always")
 _switching = _jit(model.switching)
-_smc_inputs = _jit(model.smc_inputs)
 _diverged = _jit(model.diverged)
 
 
@@ -92,22 +91,23 @@ _gaussian = _jit(_rebind(model.gaussian, _mix=_mix))
 _measure = _jit(_rebind(model.measure, gaussian=_gaussian))
 _wind = _jit(_rebind(model.wind, gaussian=_gaussian))
 _derivative = _jit(_rebind(model.derivative, angle_trig=_angle_trig))
-_smc_inputs = _jit(_rebind(model.smc_inputs, switching=_switching))
+_smc_inputs = _jit(_rebind(model.smc_inputs, switching=_switching, angle_trig=_angle_trig))
 _rk4_step = _jit(_rebind(model.rk4_step, derivative=_derivative, angle_trig=_angle_trig,
                          stage_trig=_stage_trig))
 _euler_step = _jit(_rebind(model.euler_step, derivative=_derivative, angle_trig=_angle_trig))
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _advance(s, Ua, Wr, p, dt, use_rk4, work, drag=None):
+def _advance(s, Ua, Wr, p, dt, use_rk4, work, trig, drag=None):
     """The step both flight loops take: integrate ``s (12,)`` over ``dt`` with the
     inputs ``Ua`` (and the wind of ``drag``, see ``model.derivative``) held; a state
-    that diverges is restored and False is returned. ``work (6, 12)`` is scratch."""
+    that diverges is restored and False is returned. ``work (6, 12)`` is scratch;
+    ``trig`` is ``angle_trig(s)`` (the control's too, when it measures the truth)."""
     work[5] = s
     if use_rk4:
-        _rk4_step(s, Ua, Wr, p, dt, work[0], work[1], work[2], work[3], work[4], drag)
+        _rk4_step(s, Ua, Wr, p, dt, work[0], work[1], work[2], work[3], work[4], trig, drag)
     else:
-        _euler_step(s, Ua, Wr, p, dt, work[0], drag)
+        _euler_step(s, Ua, Wr, p, dt, work[0], trig, drag)
     if _diverged(s):
         s[:] = work[5]
         return False
@@ -222,21 +222,24 @@ def _fly_one(b, gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record,
         sm = np.empty(12)
         turb = np.zeros(3)
         Wr_p = 0.0
+    trig = _angle_trig(s)
     for k in range(n_steps + 1):
         if frozen:
             for c in range(4):
                 Ua[c] = 0.0
         elif plant is None:
-            _smc_inputs(s, ref[k], gains[b], Wr, phi_b, p, U)
+            trig = _angle_trig(s)  # one sin/cos per angle for the control and stage 1
+            _smc_inputs(s, ref[k], gains[b], Wr, phi_b, p, U, trig)
             Wr = _rotor_map(U, p, Ua)
         else:
+            trig = _angle_trig(s)
             if k % n_ctrl == 0:
                 tick = k // n_ctrl
                 if noisy:
                     _measure(s, key, k, std, sm)
-                    _smc_inputs(sm, ref[k], gains[b], Wr, phi_b, p, U)
+                    _smc_inputs(sm, ref[k], gains[b], Wr, phi_b, p, U, _angle_trig(sm))
                 else:
-                    _smc_inputs(s, ref[k], gains[b], Wr, phi_b, p, U)
+                    _smc_inputs(s, ref[k], gains[b], Wr, phi_b, p, U, trig)
                 buf[tick % (n_delay + 1)] = U
                 Ucmd[:] = buf[(tick + 1) % (n_delay + 1)]
                 Wr = _rotor_map(Ucmd, p, Ua)
@@ -266,12 +269,12 @@ def _fly_one(b, gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record,
         if frozen or k == n_steps:
             continue
         if plant is None:
-            ok = _advance(s, Ua, Wr, p, dt, use_rk4, work)
+            ok = _advance(s, Ua, Wr, p, dt, use_rk4, work, trig)
         elif cdm > 0.0:
             wx, wy, wz = _wind(k * dt, k, key, wpar, turb, dt)
-            ok = _advance(s, Ua, Wr_p, pv, dt, use_rk4, work, (cdm, wx, wy, wz))
+            ok = _advance(s, Ua, Wr_p, pv, dt, use_rk4, work, trig, (cdm, wx, wy, wz))
         else:
-            ok = _advance(s, Ua, Wr_p, pv, dt, use_rk4, work)
+            ok = _advance(s, Ua, Wr_p, pv, dt, use_rk4, work, trig)
         if not ok:
             frozen = True
             div_step[b] = k + 1
@@ -359,9 +362,9 @@ def _fly_reference(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, y, u
             step_p, step_Wr = pv, Wr_p
             drag = (cdm, *model.wind(k * dt, k, keys, wpar, turb, dt))
         if use_rk4:
-            model.rk4_step(s, Ua, step_Wr, step_p, dt, k1, k2, k3, k4, tmp, drag)
+            model.rk4_step(s, Ua, step_Wr, step_p, dt, k1, k2, k3, k4, tmp, drag=drag)
         else:
-            model.euler_step(s, Ua, step_Wr, step_p, dt, k1, drag)
+            model.euler_step(s, Ua, step_Wr, step_p, dt, k1, drag=drag)
         bad = model.diverged(s) & ~frozen
         div_step[bad] = k + 1
         frozen |= bad
@@ -642,9 +645,10 @@ def position_controlled_step(states, u, gains, Wr, p, dt, phi_b, use_rk4, ok, Ua
         phi_d, theta_d, U1 = _position_loop(u[i, 0], u[i, 1], uz, s[2], s[0], s[1], p)
         ref[1, 0] = phi_d
         ref[2, 0] = theta_d
-        _smc_inputs(s, ref, gains[i], Wr[i], phi_b, p, U)
+        trig = _angle_trig(s)
+        _smc_inputs(s, ref, gains[i], Wr[i], phi_b, p, U, trig)
         U[0] = U1
         Wr[i] = _rotor_map(U, p, Ua)
         for c in range(4):
             Ua_out[i, c] = Ua[c]
-        ok[i] = _advance(s, Ua, Wr[i], p, dt, use_rk4, work)
+        ok[i] = _advance(s, Ua, Wr[i], p, dt, use_rk4, work, trig)
