@@ -47,9 +47,6 @@ class FlightExperiment(Strict):
                 raise ValueError(
                     f"ensemble.control_dt = {e.control_dt} is not a whole multiple of "
                     f"simulation.dt = {self.simulation.dt}") from None
-        if e is not None and e.wind.gust.start_max > self.simulation.t_f:
-            raise ValueError(f"ensemble.wind.gust.start_max = {e.wind.gust.start_max} is past "
-                             f"simulation.t_f = {self.simulation.t_f}")
         return self
 
 
