@@ -13,6 +13,12 @@ Layout: root attributes (besides the common ones) ``seed``, ``optimizer``,
 * ``/thesis`` (when the setup matches a thesis table; attribute ``table``):
   coordinate ``thesis_run``; ``gains (thesis_run, gain)``, ``cost``,
   ``particles``, ``steps``, ``hours (thesis_run)``;
+* ``/ensemble`` (a run against an ensemble; attributes ``seed``, ``control_dt`` s,
+  ``delay`` control periods): coordinates ``member (M)``, ``noise_quantity``; one
+  ``(member)`` dataset per sampled quantity (``m``, ``Ixx``, ..., ``tau_motor``,
+  ``drag``, ``wind_x``, ..., with its units), ``noise_key (member)`` and
+  ``noise_std (noise_quantity)``; ``/best/member_cost (member)`` the winner's J on
+  each member;
 * ``/checkpoint`` (partial files only): the optimizer's state arrays (axes
   named ``<array>_axis<i>``) and the attributes ``rng_state`` and ``state`` (the
   rest of the optimizer's state), both JSON.
@@ -32,9 +38,11 @@ from quadswarm_cli.results import schema
 from quadswarm_cli.results.flight_parts import (
     GAIN_UNITS,
     read_cost,
+    read_ensemble,
     read_responses,
     root_labels,
     write_cost,
+    write_ensemble,
     write_responses,
 )
 from quadswarm_cli.results.types import History, ThesisComparison, TuneResult
@@ -81,6 +89,11 @@ def write(f: h5py.File, r: TuneResult) -> None:
         write_responses(b, r.best_response)
     if r.thesis is not None:
         _write_thesis(f, r.thesis)
+    if r.ensemble is not None:
+        write_ensemble(f, r.ensemble)
+        if r.member_cost is not None and "best" in f:
+            schema.variable(f["best"], "member_cost", r.member_cost, ("member",), "1",
+                            "J of the best gains on each member")
     if r.partial:
         c = f.create_group("checkpoint")
         for name, data in r.checkpoint.items():
@@ -135,7 +148,11 @@ def read(f: h5py.File, base: dict) -> TuneResult:
         best_cost=read_cost(best["cost"]) if best is not None and "cost" in best else None,
         best_response=read_responses(best["response"]) if best is not None
         and "response" in best else {},
-        thesis=thesis, evaluations=int(a["evaluations"]), simulations=int(a["simulations"]),
+        thesis=thesis,
+        ensemble=read_ensemble(f["ensemble"]) if "ensemble" in f else None,
+        member_cost=best["member_cost"][...] if best is not None and "member_cost" in best
+        else None,
+        evaluations=int(a["evaluations"]), simulations=int(a["simulations"]),
         sessions=int(a["sessions"]), started=str(a["started"]),
         finished=str(a["finished"]) if "finished" in a else None,
         partial=bool(a["partial"]), checkpoint=checkpoint, checkpoint_meta=meta,
