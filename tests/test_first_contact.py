@@ -144,3 +144,13 @@ def test_max_memory_option_sets_the_limit(tmp_path):
     assert bad.returncode == 2 and "--max-memory" in bad.stderr and "Traceback" not in bad.stderr
     free = piped(["--max-memory", "none", "validate", "pso_quick", "-q"], cwd=tmp_path)
     assert free.returncode == 0
+
+
+def test_tables_leave_out_a_run_on_an_ensemble(runner, tmp_path):
+    for name, extra in (("nominal", []), ("robust", ["--set", "ensemble={members: 2}"])):
+        r = invoke(runner, "tune", "pso_quick", "--set", "simulation.t_f=0.5", "--set",
+                   "pso.steps=1", *extra, "--out", tmp_path / f"{name}.h5", "-q")
+        assert r.exit_code == 0, r.output
+    doc = json.loads(invoke(runner, "tables", tmp_path, "--json").stdout)
+    ours = [row for row in doc["tables"]["3.1"] if row["source"].startswith("quadswarm")]
+    assert len(ours) == 1  # the nominal run only: an ensemble's J aggregates its members

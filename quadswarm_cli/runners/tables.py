@@ -47,7 +47,9 @@ def read_tune_summary(path: Path) -> TuneSummary:
             ref[(int(n), int(k))] = float(c)
     return TuneSummary(
         path=path,
-        table=thesis.table_of(cfg["signals"]["mode"], cfg["cost"]["kind"]),
+        # a run on an ensemble of plants is not a thesis table's (its J aggregates members)
+        table=None if cfg.get("ensemble") else thesis.table_of(cfg["signals"]["mode"],
+                                                               cfg["cost"]["kind"]),
         optimizer=r.optimizer,
         particles=int(cfg["pso"]["particles"]),
         steps=int(cfg["pso"]["steps"]),
