@@ -323,6 +323,11 @@ def test_budget_bounds_the_measured_peak(tmp_path, command, config, sets):
     args = [str(exe), command, str(CONFIGS / config), "--out", str(tmp_path / "o.h5"), "-q"]
     for s in sets:
         args += ["--set", s]
+    # a first run of a fresh install compiles the kernels (LLVM peaks near 2.2 GiB here,
+    # once); warm the on-disk cache with a short run so that the run measured is the
+    # steady state the budget estimates
+    short = [a if not a.startswith("simulation.t_f=") else "simulation.t_f=0.05" for a in args]
+    _peak_rss([*short[:4], str(tmp_path / "warm.h5"), *short[5:]], tmp_path)
     status, rss = _peak_rss(args, tmp_path)
     assert status in (0, 256), status  # swarm: exit 1 when its expectations are unmet
     est = budget.estimate(loader.load(CONFIGS / config, sets)).memory
