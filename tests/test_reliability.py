@@ -285,15 +285,24 @@ def test_sweep_refuses_an_oversized_run_before_any_runs(tmp_path, runner, monkey
     assert not (tmp_path / "runs").exists()
 
 
-def _peak_rss(args: list[str], cwd: Path) -> tuple[int, int]:
-    """``(exit status, peak RSS in bytes)`` of a command run in a child process."""
-    import os
-    import subprocess
+#: runs the command from a small process: a child forked from this (large) test process
+#: would start with its peak RSS already at pytest's (ru_maxrss counts the time before exec)
+_LAUNCHER = ("import os, subprocess, sys\n"
+             "p = subprocess.Popen(sys.argv[1:], stdout=subprocess.DEVNULL, "
+             "stderr=subprocess.DEVNULL)\n"
+             "_, status, usage = os.wait4(p.pid, 0)\n"
+             "print(status, usage.ru_maxrss * 1024)\n")
 
-    p = subprocess.Popen(args, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(p.pid, 0)
-    p.stderr.close()
-    return status, usage.ru_maxrss * 1024  # Linux: kilobytes
+
+def _peak_rss(args: list[str], cwd: Path) -> tuple[int, int]:
+    """``(exit status, peak RSS in bytes)`` of a command, run by a small launcher."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _LAUNCHER, *args], cwd=cwd,
+                         capture_output=True, text=True, check=True)
+    status, rss = out.stdout.split()
+    return int(status), int(rss)
 
 
 RSS_CASES = [
