@@ -649,6 +649,21 @@ def configs_copy(
         console(quiet).print(f"wrote {p}")
 
 
+def _show_bench(result: dict, title: str, out_dir: Path, quiet: bool, digits: str = ",.3f",
+                cases: tuple[str, ...] = ()) -> None:
+    """Write a benchmark's JSON and print its scalars (or those of each of its ``cases``)."""
+    from quadswarm_cli.report.console import kv_table
+    from quadswarm_cli.runners.bench import write_bench
+
+    path = write_bench(result, out_dir)
+    for case in cases or (None,):
+        part, name = (result, title) if case is None else (result[case], f"{title}: {case}")
+        shown = {k: (format(v, digits) if isinstance(v, float) else v) for k, v in part.items()
+                 if not isinstance(v, (list, dict))}
+        console(quiet).print(kv_table(shown, title=name))
+    console(quiet).print(f"wrote {path}")
+
+
 @bench_app.command("flight")
 @reports_errors
 def bench_flight(
@@ -659,16 +674,10 @@ def bench_flight(
     quiet: QuietOpt = False,
 ) -> None:
     """Closed-loop flight throughput: numba kernel vs numpy reference."""
-    from quadswarm_cli.report.console import kv_table
     from quadswarm_cli.runners.bench import bench_flight as run
-    from quadswarm_cli.runners.bench import write_bench
 
-    result = run(batch=batch, t_f=t_f, repeats=repeats)
-    path = write_bench(result, out_dir)
-    shown = {k: (f"{v:,.1f}" if isinstance(v, float) else v) for k, v in result.items()
-             if not isinstance(v, (list, dict))}
-    console(quiet).print(kv_table(shown, title="bench flight"))
-    console(quiet).print(f"wrote {path}")
+    _show_bench(run(batch=batch, t_f=t_f, repeats=repeats), "bench flight", out_dir, quiet,
+                digits=",.4g")
 
 
 @bench_app.command("tune")
@@ -678,18 +687,12 @@ def bench_tune(
         help="A tune config (default configs/pso_30x100.yaml).")] = None,
     repeats: Annotated[int, typer.Option(min=1, help="Timed runs (median).")] = 3,
     out_dir: Annotated[Path, typer.Option(help="Where the JSON goes.")] = Path("results/bench"),
+    quiet: QuietOpt = False,
 ) -> None:
     """Tuning end to end vs the time in the flight kernel: pipeline efficiency."""
-    from quadswarm_cli.report.console import console, kv_table
     from quadswarm_cli.runners.bench import bench_tune as run
-    from quadswarm_cli.runners.bench import write_bench
 
-    result = run(config=config, repeats=repeats)
-    path = write_bench(result, out_dir)
-    shown = {k: (f"{v:,.3f}" if isinstance(v, float) else v) for k, v in result.items()
-             if not isinstance(v, (list, dict))}
-    console().print(kv_table(shown, title="bench tune"))
-    console().print(f"wrote {path}")
+    _show_bench(run(config=config, repeats=repeats), "bench tune", out_dir, quiet)
 
 
 @bench_app.command("robust")
@@ -697,20 +700,15 @@ def bench_tune(
 def bench_robust(
     repeats: Annotated[int, typer.Option(min=1, help="Timed runs (median).")] = 1,
     out_dir: Annotated[Path, typer.Option(help="Where the JSON goes.")] = Path("results/bench"),
+    quiet: QuietOpt = False,
 ) -> None:
     """Robust tuning end to end: configs/robust_30x100.yaml (30 x 16 x 2 flights a step)."""
     from quadswarm_cli.config.shipped import shipped
-    from quadswarm_cli.report.console import console, kv_table
     from quadswarm_cli.runners.bench import bench_tune as run
-    from quadswarm_cli.runners.bench import write_bench
 
     result = {**run(config=shipped("robust_30x100"), repeats=repeats), "benchmark": "robust",
               "target_tune_wall_s": 120.0}
-    path = write_bench(result, out_dir)
-    shown = {k: (f"{v:,.3f}" if isinstance(v, float) else v) for k, v in result.items()
-             if not isinstance(v, (list, dict))}
-    console().print(kv_table(shown, title="bench robust"))
-    console().print(f"wrote {path}")
+    _show_bench(result, "bench robust", out_dir, quiet)
 
 
 @bench_app.command("swarm")
@@ -726,16 +724,11 @@ def bench_swarm(
     quiet: QuietOpt = False,
 ) -> None:
     """Swarm throughput: 1,000 agents all-pairs, 10,000 with a radius, failure.yaml."""
-    from quadswarm_cli.report.console import kv_table
     from quadswarm_cli.runners.bench import bench_swarm as run
-    from quadswarm_cli.runners.bench import write_bench
 
     result = run(n_dense=dense_agents, n_sparse=sparse_agents, sparse_t_f=sparse_t_f)
-    path = write_bench(result, out_dir)
-    for case in ("dense", "sparse", "failure_yaml"):
-        console(quiet).print(kv_table({k: (f"{v:,.3g}" if isinstance(v, float) else v)
-                                  for k, v in result[case].items()}, title=f"bench swarm: {case}"))
-    console(quiet).print(f"wrote {path}")
+    _show_bench(result, "bench swarm", out_dir, quiet, digits=",.3g",
+                cases=("dense", "sparse", "failure_yaml"))
 
 
 @bench_app.command("sweep")
@@ -752,17 +745,11 @@ def bench_sweep_cmd(
     quiet: QuietOpt = False,
 ) -> None:
     """Sweep throughput: the nine thesis configs (shortened) on a local cluster vs serial."""
-    from quadswarm_cli.report.console import kv_table
-    from quadswarm_cli.runners.bench import write_bench
     from quadswarm_cli.runners.sweep import bench_sweep
 
     result = bench_sweep(workers=workers, seeds=seeds, t_f=t_f, steps_divisor=steps_divisor,
                          repeats=repeats)
-    path = write_bench(result, out_dir)
-    shown = {k: (f"{v:,.3f}" if isinstance(v, float) else v) for k, v in result.items()
-             if not isinstance(v, (list, dict))}
-    console(quiet).print(kv_table(shown, title="bench sweep"))
-    console(quiet).print(f"wrote {path}")
+    _show_bench(result, "bench sweep", out_dir, quiet)
 
 
 def main() -> None:

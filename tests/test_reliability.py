@@ -274,6 +274,24 @@ def test_budget_grows_with_what_drives_it():
     assert sw[2] - sw[1] == pytest.approx(sw[1] - sw[0], rel=0.02) and sw[1] > sw[0]
 
 
+def test_budget_counts_every_ensemble_member():
+    """A robust tune flies each gain set on all M members: its work is M times the
+    nominal run's and its per-flight memory grows with M (a formula that forgot the
+    ensemble, as the first one did, estimates the robust run as a nominal one)."""
+    from quadswarm_cli.config import budget
+
+    robust = loader.load(CONFIGS / "robust_30x100.yaml", [])
+    members = robust.ensemble.members
+    nominal = robust.model_copy(update={"ensemble": None})
+    er, en = budget.estimate(robust), budget.estimate(nominal)
+    assert members > 1
+    assert er.work["flight_steps"] == members * en.work["flight_steps"]
+    stats = "per-flight statistics"
+    assert er.parts[stats] == pytest.approx(members * en.parts[stats])
+    assert ("ensemble.members", members) in er.drivers
+    assert er.memory > en.memory
+
+
 def test_sweep_refuses_an_oversized_run_before_any_runs(tmp_path, runner, monkeypatch):
     monkeypatch.setenv("QUADSWARM_MAX_MEMORY", "16G")
     monkeypatch.setenv("QUADSWARM_MAX_TIME", "none")  # the memory limit alone

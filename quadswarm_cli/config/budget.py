@@ -22,7 +22,8 @@ noted), per flight sample ``T = round(t_f / dt) + 1``:
   (differences, cumulative sums, masks: about 72 bytes per gain-set sample);
 * tune: the history ``(K, N, 8)`` positions plus costs and best, twice (the
   append copies it); the largest batch is the 2N start points (PSO) or the
-  population (DE);
+  population (DE), flown on each of an ``ensemble:``'s M members (M times the
+  flights, the work and the per-flight statistics);
 * swarm: the node plan ``(steps + 1, M, 3)`` with its time and activity
   vectors (every step, not only the recorded ones), the records ``(T_rec, N, 3)``
   of position, velocity (and attitude), the metrics' temporaries (chunked,
@@ -146,8 +147,14 @@ def estimate_tune(cfg: Any) -> Estimate:
     evaluations = cfg.evaluations
     rows = (evaluations - first) // later + 1
     batch, per_row = max(first, later), max(first, later)
+    members = 1 if cfg.ensemble is None else cfg.ensemble.members
     fused = cfg.simulation.engine == "numba"
-    parts = evaluation_bytes(batch, samples, cfg.signals.mode, cfg.cost.kind, fused=fused)
+    # an ensemble flies every gain set on each of its members: M times the flights
+    parts = evaluation_bytes(batch * members, samples, cfg.signals.mode, cfg.cost.kind,
+                             fused=fused)
+    if members > 1:  # the members' plant rows and their costs (N, M) before aggregating
+        parts["ensemble plants and member costs"] = batch * members * (
+            2 * _flights_per_set(cfg, False) * 40 + 2) * _F8
     if fused:  # the winner is flown once more with its responses recorded
         parts |= {f"winner: {k}": v for k, v in evaluation_bytes(
             1, samples, cfg.signals.mode, cfg.cost.kind, responses=True).items()}
@@ -158,7 +165,9 @@ def estimate_tune(cfg: Any) -> Estimate:
              if isinstance(v, int) and not isinstance(v, bool)]
     drivers = [("budget.evaluations", evaluations), *sizes, *_flight_drivers(cfg),
                ("optimizer", cfg.optimizer)]
-    return _done("tune", parts, {"flight_steps": evaluations * flights * samples,
+    if members > 1:
+        drivers.append(("ensemble.members", members))
+    return _done("tune", parts, {"flight_steps": evaluations * members * flights * samples,
                                  "recorded_samples": rows * per_row}, drivers)
 
 
