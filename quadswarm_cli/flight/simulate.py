@@ -304,8 +304,10 @@ def _fly_kernel(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record,
                             y, u, div_step, stats, rate_dt, hold, rise_fraction, f_stats,
                             i_stats)
         else:
-            _fly_one_call(b, gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record,
-                          y, u, div_step, stats, rate_dt, hold, rise_fraction, f_stats,
+            # int64(b): the parallel loop's index is unsigned where it is lowered and
+            # signed where it is typed; one type compiles the called loop once, not twice
+            _fly_one_call(np.int64(b), gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b,
+                          record, y, u, div_step, stats, rate_dt, hold, rise_fraction, f_stats,
                           i_stats, plant, ext, keys, std, n_ctrl, n_delay)
 
 
@@ -417,7 +419,7 @@ class Plant:
 
     def kernel_args(self, controller: Vehicle, dt: float) -> tuple:
         """The ``plant`` tuple of the engines: ``(vehicles, ext, keys, std, every, delay)``."""
-        rows = np.ascontiguousarray(self.vehicles, dtype=np.float64)
+        rows = _writable(self.vehicles, np.float64)
         tau = np.asarray(self.tau_motor, dtype=np.float64)
         with np.errstate(divide="ignore"):
             decay = np.where(tau > 0.0, np.exp(-dt / np.where(tau > 0.0, tau, 1.0)), 0.0)
@@ -425,9 +427,8 @@ class Plant:
             decay, rows[:, 7] / controller.Kf, rows[:, 8] / controller.Km,
             np.asarray(self.drag, dtype=np.float64) / rows[:, 0],
             np.asarray(self.wind, dtype=np.float64)])
-        return (rows, np.ascontiguousarray(ext),
-                np.ascontiguousarray(self.noise_key, dtype=np.uint64),
-                np.ascontiguousarray(self.noise_std, dtype=np.float64),
+        return (rows, _writable(ext, np.float64), _writable(self.noise_key, np.uint64),
+                _writable(self.noise_std, np.float64),
                 int(self.control_every), int(self.delay))
 
 
@@ -456,15 +457,25 @@ def n_steps_for(t_f: float, dt: float) -> int:
     return int(round(t_f / dt))
 
 
+def _writable(a, dtype) -> np.ndarray:
+    """``a`` as a contiguous, writable array of ``dtype`` (copied only if it is not one).
+
+    Numba compiles a kernel once per argument type, and a read-only array (a
+    broadcast view, a file's dataset) is another type: each costs a compilation of
+    a minute or more on a fresh machine, so the kernels only ever see writable arrays."""
+    a = np.ascontiguousarray(a, dtype=dtype)
+    return a if a.flags.writeable else a.copy()
+
+
 def _batch(gains, table, group, x0):
-    """The kernels' arguments as contiguous float64/int64 arrays, checked."""
-    gains = np.ascontiguousarray(gains, dtype=np.float64)
+    """The kernels' arguments as contiguous, writable float64/int64 arrays, checked."""
+    gains = _writable(gains, np.float64)
     B = gains.shape[0]
-    table = np.ascontiguousarray(table, dtype=np.float64)
-    group = np.ascontiguousarray(np.broadcast_to(group, (B,)), dtype=np.int64)
+    table = _writable(table, np.float64)
+    group = _writable(np.broadcast_to(group, (B,)), np.int64)
     if group.size and (group.min() < 0 or group.max() >= table.shape[0]):
         raise ValueError("group index outside the reference table")
-    x0 = np.zeros((B, 12)) if x0 is None else np.ascontiguousarray(x0, dtype=np.float64)
+    x0 = np.zeros((B, 12)) if x0 is None else _writable(x0, np.float64)
     return gains, table, group, x0
 
 
