@@ -14,4 +14,5 @@ simulation:
   dt: 0.001
   t_f: 10.0
   integrator: rk4
-  law: sgn
+controller:
+  kind: smc   # the thesis's (2.6), law: sgn (the default); pid: PID per channel

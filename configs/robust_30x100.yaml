@@ -21,7 +21,8 @@ simulation:
   dt: 0.001
   t_f: 10.0
   integrator: rk4
-  law: sgn
+controller:
+  kind: smc   # the thesis's (2.6), law: sgn (the default); pid: PID per channel
 ensemble:
   members: 16
   seed: 7

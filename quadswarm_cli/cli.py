@@ -115,10 +115,10 @@ def emit(document: dict[str, Any]) -> None:
     write(document)
 
 
-def gains_doc(gains: Any) -> dict[str, float]:
+def gains_doc(gains: Any, names: Any = None) -> dict[str, float]:
     from quadswarm_cli.report.jsonout import gains_doc as doc
 
-    return doc(gains)
+    return doc(gains, names)
 
 
 def _output_path(config: Path, cfg: Any, out: Path | None) -> Path:
@@ -207,7 +207,8 @@ def tune(
     quiet: QuietOpt = False,
     json_: JsonOpt = False,
 ) -> None:
-    """Tune the SMC gains by PSO (or DE, CMA-ES, random search); checkpointed, resumable.
+    """Tune a controller's gains (SMC, or --set controller.kind=pid) by PSO (or DE, CMA-ES,
+    random search); checkpointed, resumable.
 
     Example: quadswarm tune pso_quick --out quick.h5   (a few seconds);
     quadswarm tune configs/pso_30x100.yaml  (the thesis's final setup, ~20 s)
@@ -233,13 +234,14 @@ def tune(
         raise typer.Exit(130) from None
     if json_:
         emit({"kind": "tune", "output": path, "optimizer": result.optimizer,
-              "seed": result.seed, "best_gains": gains_doc(result.best_gains),
+              "seed": result.seed, "best_gains": gains_doc(result.best_gains, result.gain_names),
               "best_cost": result.best_cost.as_dict(), "evaluations": result.evaluations,
               "simulations": result.simulations, "elapsed_s": result.elapsed_s,
               "resumed": result.sessions > 1})
         return
     con = console(quiet)
-    con.print(gains_table({"best": result.best_gains}, title=f"Best gains ({label})"))
+    con.print(gains_table({"best": result.best_gains}, title=f"Best gains ({label})",
+                          names=result.gain_names))
     con.print(cost_table(result.best_cost))
     con.print(f"{result.evaluations} evaluations, {result.simulations} flights in "
               f"{result.elapsed_s:.2f} s; wrote {path}")

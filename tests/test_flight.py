@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from quadswarm_cli.controllers.smc import smc_inputs
 from quadswarm_cli.flight import model
 from quadswarm_cli.flight.params import make_vehicle
 from quadswarm_cli.flight.signals import SignalSpec, reference, reference_table
@@ -22,7 +23,7 @@ def test_hover_is_an_equilibrium(thesis_gains):
     state = np.zeros((1, 12))
     ref = np.zeros((1, 4, 3))
     U = np.empty((1, 4))
-    model.smc_inputs(state, ref, thesis_gains[None], 0.0, 0.1, P, U)
+    smc_inputs(state, ref, thesis_gains[None], 0.0, 0.1, P, U)
     assert U[0, 0] == pytest.approx(P.m * P.g, rel=1e-12)
     np.testing.assert_allclose(U[0, 1:], 0.0, atol=1e-15)
     Ua = np.empty((1, 4))
@@ -80,7 +81,7 @@ def test_reaching_law_holds_away_from_the_surface():
     ref[:, :, 0] = rng.uniform(-1, 1, (B, 4))
     U = np.empty((B, 4))
     Wr = rng.uniform(-50, 50, B)
-    model.smc_inputs(state, ref, gains, Wr, 0.0, P, U)
+    smc_inputs(state, ref, gains, Wr, 0.0, P, U)
     d = np.empty((B, 12))
     model.derivative(state, U, Wr, P, d)
     iy = [5, 0, 1, 2]
@@ -148,6 +149,34 @@ def test_numba_kernel_equals_numpy_reference(law):
         b = fly(gains, table, group, P, x0=x0, boundary_layer=0.1, integrator=integ,
                 engine="numpy")
         np.testing.assert_allclose(a.y, b.y, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("integrator", ["rk4", "euler"])
+def test_pid_numba_kernel_equals_numpy_reference(integrator):
+    # the PID through both engines: the same pointwise law (and its integral state, one
+    # per vehicle) compiled on one vehicle and run as numpy on the batch, held equal as
+    # the SMC's; started off the origin, both test modes, the clamp active (ki large)
+    from quadswarm_cli.controllers import law_of
+
+    rng = np.random.default_rng(6)
+    B = 12
+    gains = np.column_stack([rng.uniform(10, 100, (B, 4)), rng.uniform(0, 400, (B, 4)),
+                             rng.uniform(5, 20, (B, 4))]).reshape(B, 3, 4)
+    gains = gains.transpose(0, 2, 1).reshape(B, 12)  # (kp, ki, kd) per channel
+    x0 = np.zeros((B, 12))
+    x0[:, :6] = rng.uniform(-0.2, 0.2, (B, 6))
+    table = np.concatenate([_table("coupled", 1.0), _table("decoupled", 1.0)])
+    group = np.arange(B) % table.shape[0]
+    law = law_of("pid")
+    a = fly(gains, table, group, P, x0=x0, law=law, integrator=integrator)
+    b = fly(gains, table, group, P, x0=x0, law=law, integrator=integrator, engine="numpy")
+    assert not a.diverged.any()
+    np.testing.assert_allclose(a.y, b.y, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(a.u, b.u, rtol=0, atol=1e-9 * max(1.0, np.abs(b.u).max()))
+    # the integral state is really carried: without ki the responses differ
+    no_i = gains.copy()
+    no_i[:, 1::3] = 0.0
+    assert np.abs(a.y - fly(no_i, table, group, P, x0=x0, law=law).y).max() > 1e-3
 
 
 def test_stage_angles_by_angle_addition_are_as_good_as_libm():

@@ -70,6 +70,27 @@ def test_the_kernel_equals_the_numpy_reference_with_every_realism_on():
     np.testing.assert_allclose(ev.member_total, ref.member_total, rtol=1e-9)
 
 
+def test_pid_on_the_real_plant_kernel_equals_reference():
+    # plant realism with the PID: the controller's integral runs at the control period
+    # (control_dt), on the measured state, in both engines alike
+    from quadswarm_cli.controllers import CONTROLLERS
+
+    setup, cost, _ = _setup([*FULL, "controller.kind=pid"])
+    plant = setup.ensemble.plant(P, setup.dt)
+    g = np.tile(np.array(CONTROLLERS["pid"].defaults), (6, 1)) * np.repeat(
+        [[1.0], [0.7]], 3, axis=0)
+    idx = np.tile(np.arange(3), 2)
+    a = fly(g, _table(1.0), np.arange(6) % 2, P, plant=plant.take(idx), law=setup.law)
+    b = fly(g, _table(1.0), np.arange(6) % 2, P, plant=plant.take(idx), law=setup.law,
+            engine="numpy")
+    assert not a.diverged.any()
+    np.testing.assert_allclose(a.y, b.y, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(a.u, b.u, rtol=0, atol=1e-9 * np.abs(b.u).max())
+    gains = g[[0, 3]]
+    ev, ref = evaluate(gains, setup, cost), evaluate_reference(gains, setup, cost)
+    np.testing.assert_allclose(ev.member_total, ref.member_total, rtol=1e-9)
+
+
 def test_a_vanishing_motor_lag_converges_to_the_ideal_actuator():
     g, tab = GAINS[:1], _table(1.0)[:1]
     v = make_vehicle(omega_max=2000.0)  # the lag acts on rotor speeds: compare under limits

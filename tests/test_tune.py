@@ -87,9 +87,12 @@ def test_resume_after_an_interrupt_equals_the_uninterrupted_run(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("optimizer", sorted(OPTIMIZERS))
-def test_resume_after_kill_9_equals_the_uninterrupted_run(tmp_path, optimizer):
-    text = SMALL.replace("steps: 6", "steps: 40") + f"optimizer: {optimizer}\n"
+@pytest.mark.parametrize("optimizer,controller", [
+    *((name, "smc") for name in sorted(OPTIMIZERS)),
+    ("pso", "pid")])  # the PID: 12 gains, and a controller state the loop resets per flight
+def test_resume_after_kill_9_equals_the_uninterrupted_run(tmp_path, optimizer, controller):
+    text = (SMALL.replace("steps: 6", "steps: 40") + f"optimizer: {optimizer}\n"
+            f"controller: {{kind: {controller}}}\n")
     cfg = _cfg(tmp_path, text)
     exe = [sys.executable, "-m", "quadswarm_cli.cli", "tune", str(cfg), "-q"]
     full = tmp_path / "full.h5"

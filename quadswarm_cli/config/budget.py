@@ -151,8 +151,9 @@ def estimate_tune(cfg: Any) -> Estimate:
     if fused:  # the winner is flown once more with its responses recorded
         parts |= {f"winner: {k}": v for k, v in evaluation_bytes(
             1, samples, cfg.signals.mode, cfg.cost.kind, responses=True).items()}
-    # positions (8) + costs (1) per member, best (8) + cost + weights (3) per row; x 2
-    parts["history (K, N, 8) and its copy"] = 2 * rows * (per_row * 9 + 12) * _F8
+    # positions (P gains) + costs (1) per member, best (P) + cost + weights (3) per row; x 2
+    P = cfg.control.P
+    parts[f"history (K, N, {P}) and its copy"] = 2 * rows * (per_row * (P + 1) + P + 4) * _F8
     flights = _flights_per_set(cfg, False)
     sizes = [(f"{cfg.optimizer}.{k}", v) for k, v in cfg.optimizer_settings.model_dump().items()
              if isinstance(v, int) and not isinstance(v, bool)]

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from quadswarm_cli.flight.params import GAIN_NAMES, TABLE_2_1
-from quadswarm_cli.tuning.defaults import ALPHA, ALPHA_MSE, GAIN_LOWER, GAIN_UPPER
+from quadswarm_cli.flight.params import TABLE_2_1
+from quadswarm_cli.tuning.defaults import ALPHA, ALPHA_MSE
 
 #: seeds are stored in HDF5 as int64 and fed to numpy: 0 <= seed < 2**63
 SEED_MAX = 2**63 - 1
@@ -50,9 +50,11 @@ class SimulationConfig(Strict):
     dt: float = Field(1e-3, gt=0, le=0.1, description="step, s")
     t_f: float = Field(10.0, gt=0, le=3600, description="final time, s")
     integrator: Literal["rk4", "euler"] = "rk4"
-    law: Literal["sgn", "sat"] = Field("sgn", description="reaching-law switching function")
-    boundary_layer: float = Field(0.1, gt=0, le=1e3,
-                                  description="sat boundary-layer width (law: sat)")
+    law: Literal["sgn", "sat"] | None = Field(
+        None, description="deprecated: the SMC's controller.law (still accepted, moved there)")
+    boundary_layer: float | None = Field(
+        None, gt=0, le=1e3,
+        description="deprecated: the SMC's controller.boundary_layer (moved there)")
     engine: Literal["numba", "numpy"] = Field("numba", description="numpy = reference engine")
 
     @model_validator(mode="after")
@@ -113,40 +115,18 @@ class CostConfig(Strict):
     cvar_alpha: float = Field(0.2, gt=0, le=1, description="worst fraction of cvar")
 
 
-class Gains(Strict):
-    """SMC gains (2.6), in the gain order of docs/model.md; each in (0, 1e6]."""
-
-    k_z: float = Field(gt=0, le=1e6)
-    k_phi: float = Field(gt=0, le=1e6)
-    k_theta: float = Field(gt=0, le=1e6)
-    k_psi: float = Field(gt=0, le=1e6)
-    c_z: float = Field(gt=0, le=1e6)
-    c_phi: float = Field(gt=0, le=1e6)
-    c_theta: float = Field(gt=0, le=1e6)
-    c_psi: float = Field(gt=0, le=1e6)
-
-    def as_tuple(self) -> tuple[float, ...]:
-        return tuple(getattr(self, n) for n in GAIN_NAMES)
-
-
-#: Tables 2.2 and 2.3: the PSO search box.
-TABLE_2_2_LOWER = Gains(**dict(zip(GAIN_NAMES, GAIN_LOWER, strict=True)))
-TABLE_2_2_UPPER = Gains(**dict(zip(GAIN_NAMES, GAIN_UPPER, strict=True)))
+#: one gain of a controller, by name (the names are the controller's: checked by the
+#: experiment, which knows the controller)
+GainValue = Annotated[float, Field(ge=0, le=1e6)]
+Gains = dict[str, GainValue]
 
 
 class Bounds(Strict):
-    """Box of admissible gains (Tables 2.2/2.3 by default)."""
+    """Box of admissible gains, by name; a gain left out keeps the controller's default
+    bound (SMC: Tables 2.2/2.3). Filled in and checked by the experiment."""
 
-    lower: Gains = TABLE_2_2_LOWER
-    upper: Gains = TABLE_2_2_UPPER
-
-    @model_validator(mode="after")
-    def _lower_below_upper(self) -> Bounds:
-        for name in GAIN_NAMES:
-            lo, hi = getattr(self.lower, name), getattr(self.upper, name)
-            if not lo < hi:
-                raise ValueError(f"lower.{name} ({lo}) must be below upper.{name} ({hi})")
-        return self
+    lower: dict[str, GainValue] = Field(default_factory=dict)
+    upper: dict[str, GainValue] = Field(default_factory=dict)
 
 
 class OutputConfig(Strict):

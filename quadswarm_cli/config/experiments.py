@@ -19,16 +19,42 @@ from quadswarm_cli.config.common import (
     VehicleConfig,
     seed_field,
 )
-from quadswarm_cli.flight.params import GAIN_NAMES, Vehicle, make_vehicle
+from quadswarm_cli.config.controller import (
+    ControllerConfig,
+    check_gain_names,
+    default_controller,
+    law_of_section,
+    moved_smc_keys,
+)
+from quadswarm_cli.controllers import CONTROLLERS, Controller, Law
+from quadswarm_cli.flight.params import Vehicle, make_vehicle
 from quadswarm_cli.flight.signals import SignalSpec
 from quadswarm_cli.tuning.cost import TERMS, CostSettings, FlightSetup
 from quadswarm_cli.tuning.ensemble import control_every, sample
 from quadswarm_cli.tuning.optimizers import OPTIMIZERS, Problem
 
 
+def filled_bounds(bounds: Bounds, c: Controller) -> Bounds:
+    """``bounds`` with every gain of ``c`` (defaults where left out), checked lo < hi."""
+    check_gain_names(bounds.lower, c, "bounds.lower", False)
+    check_gain_names(bounds.upper, c, "bounds.upper", False)
+    lower = {n: float(bounds.lower.get(n, lo)) for n, lo in zip(c.param_names, c.lower,
+                                                                 strict=True)}
+    upper = {n: float(bounds.upper.get(n, hi)) for n, hi in zip(c.param_names, c.upper,
+                                                                 strict=True)}
+    for name in c.param_names:
+        if not lower[name] < upper[name]:
+            raise ValueError(f"bounds: lower.{name} ({lower[name]}) must be below "
+                             f"upper.{name} ({upper[name]})")
+    return Bounds(lower=lower, upper=upper)
+
+
 class FlightExperiment(Strict):
     """Sections every flight-test experiment has."""
 
+    controller: ControllerConfig = Field(
+        default_factory=default_controller,
+        description="the attitude and altitude controller: {kind: smc} (2.6) or {kind: pid}")
     vehicle: VehicleConfig = VehicleConfig()
     simulation: SimulationConfig = SimulationConfig()
     signals: SignalsConfig = SignalsConfig()
@@ -37,6 +63,27 @@ class FlightExperiment(Strict):
     output: OutputConfig = OutputConfig()
     ensemble: EnsembleConfig | None = Field(
         None, description="fly every gain set on these sampled plants; null = the nominal one")
+
+    @property
+    def control(self) -> Controller:
+        """The controller of ``controller.kind``."""
+        return CONTROLLERS[self.controller.kind]
+
+    @property
+    def law(self) -> Law:
+        """The controller with its settings, as the flight loops take it."""
+        return law_of_section(self.controller)
+
+    @model_validator(mode="after")
+    def _controller_and_bounds(self) -> FlightExperiment:
+        # normalised in place (the model is frozen to users, not to its own validator)
+        sim = self.simulation
+        controller = moved_smc_keys(
+            self.controller, {"law": sim.law, "boundary_layer": sim.boundary_layer},
+            "simulation")
+        object.__setattr__(self, "controller", controller)
+        object.__setattr__(self, "bounds", filled_bounds(self.bounds, self.control))
+        return self
 
     @model_validator(mode="after")
     def _control_dt_is_a_multiple_of_dt(self) -> FlightExperiment:
@@ -55,20 +102,27 @@ class SimulateConfig(FlightExperiment):
     """``quadswarm simulate``: fly one gain set through the step and sine tests."""
 
     kind: Literal["simulate"]
-    gains: Gains
+    gains: Gains = Field(description="the controller's gains by name (SMC: k_z .. c_psi)")
     check_bounds: bool = Field(True, description="refuse gains outside `bounds`")
+
+    @property
+    def gain_vector(self) -> np.ndarray:
+        """``(P,)`` the gains in the controller's order."""
+        return np.array([float(self.gains[n]) for n in self.control.param_names])
 
     @model_validator(mode="after")
     def _gains_inside_bounds(self) -> SimulateConfig:
+        check_gain_names(self.gains, self.control, "gains", True)
         if self.check_bounds:
-            for name in GAIN_NAMES:
-                lo = getattr(self.bounds.lower, name)
-                hi = getattr(self.bounds.upper, name)
-                v = getattr(self.gains, name)
+            for name in self.control.param_names:
+                lo = self.bounds.lower[name]
+                hi = self.bounds.upper[name]
+                v = self.gains[name]
                 if not lo <= v <= hi:
                     raise ValueError(
                         f"gains.{name} = {v} is outside the bounds [{lo}, {hi}] "
-                        "(Tables 2.2/2.3); set check_bounds: false to allow it"
+                        f"({'Tables 2.2/2.3' if self.control.name == 'smc' else 'bounds'}); "
+                        "set check_bounds: false to allow it"
                     )
         return self
 
@@ -106,7 +160,7 @@ class _TuneBase(FlightExperiment):
 
     def problem(self) -> Problem:
         """What the optimizer is told: bounds, budget, default population (N)."""
-        lower, upper = bounds_of(self.bounds)
+        lower, upper = bounds_of(self.bounds, self.control)
         return Problem(lower, upper, self.evaluations,
                        population=self.pso.particles)  # type: ignore[attr-defined]
 
@@ -140,7 +194,7 @@ def flight_setup_of(cfg: FlightExperiment) -> FlightSetup:
         dt=sim.dt,
         t_f=sim.t_f,
         integrator=sim.integrator,
-        boundary_layer=sim.boundary_layer if sim.law == "sat" else 0.0,
+        law=cfg.law,
         mode=sig.mode,
         signals=SignalSpec(sig.step_amplitude, sig.sine_amplitude, sig.sine_omega),
         engine=sim.engine,
@@ -165,9 +219,15 @@ def cost_of(cfg: CostConfig) -> CostSettings:
     )
 
 
-def bounds_of(cfg: Bounds) -> tuple[np.ndarray, np.ndarray]:
-    """``(lower (8,), upper (8,))`` in the gain order of docs/model.md."""
-    return np.array(cfg.lower.as_tuple()), np.array(cfg.upper.as_tuple())
+def bounds_of(cfg: Bounds, controller: Controller | None = None
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """``(lower (P,), upper (P,))`` of ``controller`` (default the SMC) in its order; a gain
+    the section leaves out has the controller's default bound."""
+    c = CONTROLLERS["smc"] if controller is None else controller
+    return (np.array([cfg.lower.get(n, lo) for n, lo in zip(c.param_names, c.lower,
+                                                            strict=True)], dtype=np.float64),
+            np.array([cfg.upper.get(n, hi) for n, hi in zip(c.param_names, c.upper,
+                                                            strict=True)], dtype=np.float64))
 
 
 def _swarm_config():

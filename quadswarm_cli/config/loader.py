@@ -13,6 +13,7 @@ import yaml
 from pydantic import BaseModel, TypeAdapter, ValidationError
 
 from quadswarm_cli.config.experiments import KINDS, ExperimentConfig
+from quadswarm_cli.controllers import CONTROLLERS
 from quadswarm_cli.errors import QUOTE_CHARS, ConfigError, clip, short
 
 _ADAPTER: TypeAdapter[Any] = TypeAdapter(ExperimentConfig)
@@ -188,12 +189,20 @@ def format_validation_error(exc: ValidationError, source: str | None) -> ConfigE
         # drop the discriminator tag pydantic inserts for tagged unions
         if loc and loc[0] in KINDS:
             loc = loc[1:]
+        # and the tag of a nested one (``controller: {kind: pid}`` -> controller.pid.x)
+        loc = [p for i, p in enumerate(loc) if not (i and loc[i - 1] == "controller"
+                                                    and p in CONTROLLERS)]
         path = ".".join(loc) or "(top level)"
         msg = err["msg"]
         if err["type"] == "value_error":
             msg = msg.removeprefix("Value error, ")
         if err["type"] == "extra_forbidden":
             msg = "unknown key (not allowed here)"
+        elif err["type"] == "union_tag_invalid" and loc:  # a nested section's kind
+            ctx = err.get("ctx") or {}
+            path = f"{path}.kind"
+            msg = (f"unknown kind {short(ctx.get('tag'))}; allowed: "
+                   f"{ctx.get('expected_tags', '')}")
         elif err["type"] == "union_tag_invalid":
             msg = f"unknown experiment kind; allowed: {', '.join(KINDS)}"
         elif err["type"] == "union_tag_not_found":

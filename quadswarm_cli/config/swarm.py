@@ -8,6 +8,8 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from quadswarm_cli.config.common import LENGTH_MAX, Gains, Strict, VehicleConfig, seed_field
+from quadswarm_cli.config.controller import ControllerConfig, check_gain_names, law_of_section
+from quadswarm_cli.controllers import Law, default_law
 from quadswarm_cli.errors import ConfigError
 
 #: a coordinate or vector component: finite, |x| <= LENGTH_MAX
@@ -156,9 +158,12 @@ class ControlConfig(Strict):
 
 
 class QuadAgentConfig(Strict):
-    """Quadcopter agents: vehicle, attitude SMC gains and law."""
+    """Quadcopter agents: vehicle, attitude controller, its gains (and the SMC's law)."""
 
-    gains: Gains | None = Field(None, description="SMC gains; default Table 3.1 N = 30")
+    controller: ControllerConfig | None = Field(
+        None, description="the attitude controller; null: the SMC with quad.law")
+    gains: Gains | None = Field(None, description="the controller's gains by name; default "
+                                "its defaults (SMC: Table 3.1 N = 30)")
     gains_from: str | None = Field(None, description="a tune result file: its /best/gains")
     vehicle: VehicleConfig = VehicleConfig()
     law: Literal["sgn", "sat"] = "sat"
@@ -169,7 +174,20 @@ class QuadAgentConfig(Strict):
     def _one_source(self) -> QuadAgentConfig:
         if self.gains is not None and self.gains_from is not None:
             raise ValueError("give quad.gains or quad.gains_from, not both")
+        if self.controller is not None:
+            set_here = [k for k in ("law", "boundary_layer") if k in self.model_fields_set]
+            if set_here:
+                raise ValueError(f"quad.{', quad.'.join(set_here)}: the SMC's settings of the "
+                                 "default controller; with quad.controller give them there")
+        if self.gains is not None:
+            check_gain_names(self.gains, self.law_of().controller, "quad.gains", True)
         return self
+
+    def law_of(self) -> Law:
+        """The agents' attitude controller with its settings."""
+        if self.controller is None:
+            return default_law(self.boundary_layer if self.law == "sat" else 0.0)
+        return law_of_section(self.controller)
 
 
 class Failure(Strict):

@@ -1,4 +1,5 @@
-"""Batched quadcopter flight core: vehicle, sliding-mode control, integration.
+"""Batched quadcopter flight core: vehicle, integration, the closed loop (the control
+laws themselves: :mod:`quadswarm_cli.controllers`).
 
 Array convention (used everywhere in quadswarm)
 -----------------------------------------------
@@ -9,7 +10,9 @@ Time is axis 0, then vehicles (or agents), then components.
   quadswarm keeps its symbols.
 * channels ``(..., 4)``: ``[z, phi, theta, psi]``; inputs ``(..., 4)``: ``[U1, U2, U3, U4]``
   (N, N m, N m, N m).
-* gains ``(..., 8)``: ``[k_z, k_phi, k_theta, k_psi, c_z, c_phi, c_theta, c_psi]``.
+* gains ``(..., P)``, P and the order from the controller: SMC (the default, P = 8)
+  ``[k_z, k_phi, k_theta, k_psi, c_z, c_phi, c_theta, c_psi]``; PID (P = 12) ``[kp_z,
+  ki_z, kd_z, kp_phi, ..., kd_psi]``.
 * a recorded response: ``y (T, B, 4)``, ``u (T, B, 4)``; swarm positions ``(T, N, 3)``.
 
 Everything here is pure: numpy and numba, no I/O.

@@ -1,4 +1,4 @@
-"""The vehicle and its sliding-mode controller, written once for both engines.
+"""The vehicle, written once for both engines (its controllers: :mod:`quadswarm_cli.controllers`).
 
 Every function here is *pointwise over leading axes*: it indexes only the last
 axis (``state[..., 6]``), so the same source runs
@@ -19,55 +19,6 @@ import numpy as np
 DIVERGENCE_LIMIT = 1.0e6
 #: |phi| or |theta| at or past this is a flipped vehicle: (2.6)'s U1 is singular there.
 ATTITUDE_LIMIT = 0.5 * np.pi - 1.0e-6
-
-
-def switching(s, phi_b):
-    """The reaching law's switching function: ``sgn(s)``, or ``sat(s/phi_b)`` if ``phi_b > 0``."""
-    if phi_b > 0.0:
-        return np.minimum(1.0, np.maximum(-1.0, s / phi_b))
-    return np.sign(s)
-
-
-def smc_inputs(state, ref, gains, Wr, phi_b, p, U, trig=None):
-    """Sliding-mode control inputs (2.6) for the four channels.
-
-    Parameters
-    ----------
-    state : (..., 12)
-    ref : (..., 4, 3)
-        Desired value, rate and acceleration per channel ``[z, phi, theta, psi]``.
-    gains : (..., 8)
-        ``[k_z, k_phi, k_theta, k_psi, c_z, c_phi, c_theta, c_psi]``.
-    Wr : float or (...)
-        Residual rotor speed (2.4), rad/s, from the inputs currently applied
-        (the control is computed before the new rotor speeds exist).
-    phi_b : float
-        Boundary-layer width; 0 selects ``sgn`` (the thesis).
-    p : Vehicle
-    U : (..., 4), written
-        Commanded ``[U1, U2, U3, U4]`` (N, N m, N m, N m).
-    trig : tuple, optional
-        :func:`angle_trig` of ``state`` if already known (the kernel's step reuses it).
-    """
-    if trig is None:
-        trig = angle_trig(state)
-    dphi = state[..., 6]
-    dtheta = state[..., 7]
-    dpsi = state[..., 8]
-    # channel c: value index and rate index in the state vector
-    for c in range(4):
-        iy = 5 if c == 0 else c - 1
-        e = ref[..., c, 0] - state[..., iy]
-        de = ref[..., c, 1] - state[..., iy + 6]
-        k = gains[..., c]
-        cc = gains[..., c + 4]
-        s = cc * e + de  # sliding surface s = c e + e'
-        U[..., c] = k * switching(s, phi_b) + cc * de + ref[..., c, 2]
-    # (2.6), with the fixes of docs/model.md
-    U[..., 0] = p.m / (trig[1] * trig[3]) * (U[..., 0] + p.g)  # cos phi cos theta
-    U[..., 1] = (U[..., 1] + p.a2 * dtheta * Wr - p.a1 * dtheta * dpsi) / p.b1
-    U[..., 2] = (U[..., 2] - p.a4 * dphi * Wr - p.a3 * dphi * dpsi) / p.b2
-    U[..., 3] = (U[..., 3] - p.a5 * dphi * dtheta) / p.b3
 
 
 def position_loop(ux, uy, uz, psi, phi, theta, p):

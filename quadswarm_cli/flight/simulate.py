@@ -8,6 +8,7 @@ instant and held over the step (zero-order hold, as a flight computer does).
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from dataclasses import dataclass, field, replace
@@ -16,6 +17,8 @@ from typing import Literal
 import numba
 import numpy as np
 
+from quadswarm_cli.controllers import Controller, Law, default_law
+from quadswarm_cli.controllers.base import rebind
 from quadswarm_cli.flight import model
 from quadswarm_cli.flight.params import Vehicle
 
@@ -28,7 +31,6 @@ Engine = Literal["numba", "numpy"]
 Integrator = Literal["rk4", "euler"]
 
 _jit = numba.njit(cache=True, error_model="numpy", inline="always")
-_switching = _jit(model.switching)
 _diverged = _jit(model.diverged)
 
 
@@ -91,7 +93,6 @@ _gaussian = _jit(_rebind(model.gaussian, _mix=_mix))
 _measure = _jit(_rebind(model.measure, gaussian=_gaussian))
 _wind = _jit(_rebind(model.wind, gaussian=_gaussian))
 _derivative = _jit(_rebind(model.derivative, angle_trig=_angle_trig))
-_smc_inputs = _jit(_rebind(model.smc_inputs, switching=_switching, angle_trig=_angle_trig))
 _rk4_step = _jit(_rebind(model.rk4_step, derivative=_derivative, angle_trig=_angle_trig,
                          stage_trig=_stage_trig))
 _euler_step = _jit(_rebind(model.euler_step, derivative=_derivative, angle_trig=_angle_trig))
@@ -184,6 +185,11 @@ def _flight_stats(ybuf, ref, ua_sum, abs_e, sq_e, rate_dt, dt, hold, rise_fracti
         i_out[2, c] = k_rise
 
 
+# Names the templates _fly_one, _fly_kernel and _position_step call, bound per
+# controller when :func:`_kernels` compiles copies of them (never called as they are).
+_control = _fly_one_inline = _fly_one_call = None
+
+
 @numba.njit(cache=True, error_model="numpy")  # not inlined: parfors cannot build one
 def _plant_vehicle(r):
     """The :class:`Vehicle` of one row of :attr:`Plant.vehicles`."""
@@ -191,11 +197,13 @@ def _plant_vehicle(r):
                    r[12], r[13], r[14], r[15], r[16], r[17])
 
 
-def _fly_one(b, gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record, y, u, div_step,
-             stats, rate_dt, hold, rise_fraction, f_stats, i_stats, plant=None, ext=None,
+def _fly_one(b, gains, table, group, x0, p, dt, n_steps, use_rk4, cset, mem, record, y, u,
+             div_step, stats, rate_dt, hold, rise_fraction, f_stats, i_stats, plant=None, ext=None,
              keys=None, std=None, n_ctrl=1, n_delay=0):
-    """Vehicle ``b`` of :func:`_fly_kernel`."""
+    """Vehicle ``b`` of :func:`_fly_kernel`; ``_control`` is the controller's compiled
+    function (:func:`_kernels`), ``cset`` its settings, ``mem[b]`` its state."""
     s = x0[b].copy()
+    mb = mem[b]
     ref = table[group[b]]
     U = np.empty(4)
     Ua = np.zeros(4)
@@ -229,7 +237,7 @@ def _fly_one(b, gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record,
                 Ua[c] = 0.0
         elif plant is None:
             trig = _angle_trig(s)  # one sin/cos per angle for the control and stage 1
-            _smc_inputs(s, ref[k], gains[b], Wr, phi_b, p, U, trig)
+            _control(s, ref[k], gains[b], Wr, cset, p, dt, mb, U, trig)
             Wr = _rotor_map(U, p, Ua)
         else:
             trig = _angle_trig(s)
@@ -237,9 +245,10 @@ def _fly_one(b, gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record,
                 tick = k // n_ctrl
                 if noisy:
                     _measure(s, key, k, std, sm)
-                    _smc_inputs(sm, ref[k], gains[b], Wr, phi_b, p, U, _angle_trig(sm))
+                    _control(sm, ref[k], gains[b], Wr, cset, p, dt * n_ctrl, mb, U,
+                             _angle_trig(sm))
                 else:
-                    _smc_inputs(s, ref[k], gains[b], Wr, phi_b, p, U, trig)
+                    _control(s, ref[k], gains[b], Wr, cset, p, dt * n_ctrl, mb, U, trig)
                 buf[tick % (n_delay + 1)] = U
                 Ucmd[:] = buf[(tick + 1) % (n_delay + 1)]
                 Wr = _rotor_map(Ucmd, p, Ua)
@@ -283,36 +292,59 @@ def _fly_one(b, gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record,
                       f_stats[b], i_stats[b])
 
 
-# The ideal plant's loop is inlined into the parallel loop (as fast as before the plant
-# existed); the real plant's is called (numba's parfors cannot lower its Vehicle rows).
-_fly_one_inline = numba.njit(cache=True, error_model="numpy", inline="always")(_fly_one)
-_fly_one_call = numba.njit(cache=True, error_model="numpy")(_fly_one)
-
-
-@numba.njit(parallel=True, cache=True, error_model="numpy")
-def _fly_kernel(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record, y, u, div_step,
-                stats, rate_dt, hold, rise_fraction, f_stats, i_stats, plant=None, ext=None,
-                keys=None, std=None, n_ctrl=1, n_delay=0):
-    """The flight loop of both :func:`fly` and :func:`fly_stats` (numba engine).
+def _fly_kernel(gains, table, group, x0, p, dt, n_steps, use_rk4, cset, mem, record, y, u,
+                div_step, stats, rate_dt, hold, rise_fraction, f_stats, i_stats, plant=None,
+                ext=None, keys=None, std=None, n_ctrl=1, n_delay=0):
+    """The flight loop of both :func:`fly` and :func:`fly_stats` (numba engine), compiled
+    once per controller by :func:`_kernels`.
 
     ``plant`` is :attr:`Plant.vehicles` and ``ext .. n_delay`` the rest of
     :meth:`Plant.kernel_args`; ``plant=None`` compiles the ideal-plant loop, in which
     none of the realism exists."""
     for b in numba.prange(gains.shape[0]):
         if plant is None:
-            _fly_one_inline(b, gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record,
-                            y, u, div_step, stats, rate_dt, hold, rise_fraction, f_stats,
-                            i_stats)
+            _fly_one_inline(b, gains, table, group, x0, p, dt, n_steps, use_rk4, cset, mem,
+                            record, y, u, div_step, stats, rate_dt, hold, rise_fraction,
+                            f_stats, i_stats)
         else:
-            _fly_one_call(b, gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record,
-                          y, u, div_step, stats, rate_dt, hold, rise_fraction, f_stats,
+            _fly_one_call(b, gains, table, group, x0, p, dt, n_steps, use_rk4, cset, mem,
+                          record, y, u, div_step, stats, rate_dt, hold, rise_fraction, f_stats,
                           i_stats, plant, ext, keys, std, n_ctrl, n_delay)
 
 
-def _fly_reference(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, y, u, div_step,
+@functools.cache
+def _kernels(controller: Controller) -> tuple:
+    """``(fly kernel, position step)`` compiled for ``controller``: the templates
+    :func:`_fly_one`, :func:`_fly_kernel` and :func:`_position_step` with ``_control``
+    bound to :attr:`Controller.compiled` (each copy named after the controller, so
+    numba's on-disk cache keeps one per controller)."""
+    tag = controller.name
+    one = rebind(_fly_one, f"_fly_one_{tag}", _control=controller.compiled)
+    # The ideal plant's loop is inlined into the parallel loop (as fast as before the plant
+    # existed); the real plant's is called (numba's parfors cannot lower its Vehicle rows).
+    inline = numba.njit(cache=True, error_model="numpy", inline="always")(one)
+    call = numba.njit(cache=True, error_model="numpy")(one)
+    kernel = numba.njit(parallel=True, cache=True, error_model="numpy")(
+        rebind(_fly_kernel, f"_fly_kernel_{tag}", _fly_one_inline=inline, _fly_one_call=call))
+    step = numba.njit(cache=True, error_model="numpy")(
+        rebind(_position_step, f"_position_step_{tag}", _control=controller.compiled))
+    return kernel, step
+
+
+def _law(law: Law | None, boundary_layer: float, gains: np.ndarray) -> Law:
+    """``law``, else SMC with ``boundary_layer``; checked against the gains' width."""
+    law = default_law(boundary_layer) if law is None else law
+    if gains.ndim != 2 or gains.shape[1] != law.controller.P:
+        raise ValueError(f"gains of shape {gains.shape} for {law.controller.name}, which has "
+                         f"{law.controller.P} parameters")
+    return law
+
+
+def _fly_reference(gains, table, group, x0, p, dt, n_steps, use_rk4, law, y, u, div_step,
                    plant=None):
     B = gains.shape[0]
     s = x0.copy()
+    control, cset, mem = law.controller.control, law.settings, law.memory(B)
     U = np.empty((B, 4))
     Ua = np.zeros((B, 4))
     k1, k2, k3, k4, tmp = (np.empty((B, 12)) for _ in range(5))
@@ -334,14 +366,15 @@ def _fly_reference(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, y, u
         Wr_p = np.zeros(B)
     for k in range(n_steps + 1):
         if plant is None:
-            model.smc_inputs(s, table[group, k], gains, Wr, phi_b, p, U)
+            control(s, table[group, k], gains, Wr, cset, p, dt, mem, U, model.angle_trig(s))
             Wr_new = model.rotor_map(U, p, Ua)
             Wr = np.where(frozen, Wr, Wr_new)
         else:
             if k % n_ctrl == 0:
                 tick = k // n_ctrl
                 model.measure(s, keys, k, std, sm)
-                model.smc_inputs(sm, table[group, k], gains, Wr, phi_b, p, U)
+                control(sm, table[group, k], gains, Wr, cset, p, dt * n_ctrl, mem, U,
+                        model.angle_trig(sm))
                 buf[tick % (n_delay + 1)] = U
                 Ucmd[:] = buf[(tick + 1) % (n_delay + 1)]
                 Wr_new = model.rotor_map(Ucmd, p, Uc)
@@ -480,13 +513,15 @@ def fly(
     boundary_layer: float = 0.0,
     engine: Engine = "numba",
     plant: Plant | None = None,
+    law: Law | None = None,
 ) -> FlightResult:
-    """Fly a batch of SMC-controlled vehicles through their reference signals.
+    """Fly a batch of controlled vehicles through their reference signals.
 
     Parameters
     ----------
-    gains : (B, 8)
-        One gain set per vehicle, in ``GAIN_NAMES`` order.
+    gains : (B, P)
+        One gain set per vehicle, in the controller's ``param_names`` order
+        (SMC: ``GAIN_NAMES``).
     table : (G, T, 4, 3)
         Reference signal sets (:func:`quadswarm_cli.flight.signals.reference_table`),
         sampled every ``dt`` from 0; ``T - 1`` steps are flown.
@@ -499,25 +534,29 @@ def fly(
         Initial states; zeros (at rest at the origin) by default.
     integrator : "rk4" or "euler"
     boundary_layer : float
-        0 for ``sgn`` (the thesis); > 0 for ``sat(s / boundary_layer)``.
+        The SMC's (when ``law`` is not given): 0 for ``sgn`` (the thesis); > 0 for
+        ``sat(s / boundary_layer)``.
     engine : "numba" (compiled, parallel over the batch) or "numpy" (reference).
     plant : Plant, optional
         Each vehicle's real plant (B rows); ``None``: the controller's own ideal vehicle.
+    law : Law, optional
+        The controller and its settings (:mod:`quadswarm_cli.controllers`); default SMC.
     """
     gains, table, group, x0 = _batch(gains, table, group, x0)
+    law = _law(law, boundary_layer, gains)
     B = gains.shape[0]
     pargs = _plant_args(plant, vehicle, dt, B)
     n_steps = table.shape[1] - 1
     y = np.empty((B, n_steps + 1, 4))
     u = np.empty((B, n_steps + 1, 4))
     div_step = np.empty(B, dtype=np.int64)
-    args = (gains, table, group, x0, vehicle, float(dt), n_steps, integrator == "rk4",
-            float(boundary_layer))
+    args = (gains, table, group, x0, vehicle, float(dt), n_steps, integrator == "rk4")
     if engine == "numba":
-        _fly_kernel(*args, True, y, u, div_step, False, 0.0, 0.0, 0.0,
-                    np.empty((B, 0, 4)), np.empty((B, 0, 4), dtype=np.int64), *pargs)
+        _kernels(law.controller)[0](*args, law.settings, law.memory(B), True, y, u, div_step,
+                                    False, 0.0, 0.0, 0.0, np.empty((B, 0, 4)),
+                                    np.empty((B, 0, 4), dtype=np.int64), *pargs)
     else:
-        _fly_reference(*args, y, u, div_step, pargs or None)
+        _fly_reference(*args, law, y, u, div_step, pargs or None)
     time = np.arange(n_steps + 1) * float(dt)
     return FlightResult(time=time, y=y.transpose(1, 0, 2), u=u.transpose(1, 0, 2),
                         diverged_step=div_step)
@@ -578,15 +617,17 @@ def fly_stats(
     boundary_layer: float = 0.0,
     record: bool = False,
     plant: Plant | None = None,
+    law: Law | None = None,
 ) -> tuple[FlightStats, FlightResult | None]:
     """Fly like :func:`fly` (numba engine) and accumulate :class:`FlightStats` in flight.
 
     Nothing of size ``(T, B, 4)`` is stored unless ``record`` is true, in which
     case the recorded :class:`FlightResult` is returned too (else None).
     ``steady_rate`` (1/s), ``steady_hold`` (s) and ``rise_fraction`` define
-    ``k_ss``, ``settled`` and ``k_rise``; ``plant`` as in :func:`fly`.
+    ``k_ss``, ``settled`` and ``k_rise``; ``plant`` and ``law`` as in :func:`fly`.
     """
     gains, table, group, x0 = _batch(gains, table, group, x0)
+    law = _law(law, boundary_layer, gains)
     B = gains.shape[0]
     pargs = _plant_args(plant, vehicle, dt, B)
     n_steps = table.shape[1] - 1
@@ -596,9 +637,10 @@ def fly_stats(
     div_step = np.empty(B, dtype=np.int64)
     f_stats = np.empty((B, 5, 4))
     i_stats = np.empty((B, 3, 4), dtype=np.int64)
-    _fly_kernel(gains, table, group, x0, vehicle, float(dt), n_steps, integrator == "rk4",
-                float(boundary_layer), record, y, u, div_step, True, steady_rate * dt,
-                float(steady_hold), float(rise_fraction), f_stats, i_stats, *pargs)
+    _kernels(law.controller)[0](
+        gains, table, group, x0, vehicle, float(dt), n_steps, integrator == "rk4",
+        law.settings, law.memory(B), record, y, u, div_step, True, steady_rate * dt,
+        float(steady_hold), float(rise_fraction), f_stats, i_stats, *pargs)
     stats = FlightStats(
         abs_error=f_stats[:, 0], sq_error=f_stats[:, 1], abs_input=f_stats[:, 2],
         y_ss=f_stats[:, 3], y_d_final=f_stats[:, 4], k_ss=i_stats[:, 0],
@@ -618,18 +660,34 @@ _position_loop = _jit(model.position_loop)
 MIN_THRUST_FRACTION = 0.1
 
 
-@numba.njit(cache=True, error_model="numpy")
-def position_controlled_step(states, u, gains, Wr, p, dt, phi_b, use_rk4, ok, Ua_out):
+def position_controlled_step(states, u, gains, Wr, p, dt, phi_b, use_rk4, ok, Ua_out,
+                             law: Law | None = None, mem: np.ndarray | None = None):
     """Advance vehicles one step under virtual accelerations ``u (N, 3)`` (m/s^2).
 
     The position outer loop (2.7)/(2.8) turns ``u`` into ``phi_d``, ``theta_d``
-    and ``U1``; the attitude SMC (2.6) tracks them with ``psi_d = 0`` and zero
+    and ``U1``; the attitude controller (``law``, default the SMC (2.6) with
+    boundary layer ``phi_b``) tracks them with ``psi_d = 0`` and zero
     desired attitude rates and accelerations; inputs held over the step.
     ``u_z + g`` is floored at ``MIN_THRUST_FRACTION g``. Vehicles with
     ``ok[i]`` False are skipped; one that diverges is restored to its last
     valid state and gets ``ok[i] = False``. ``Wr (N,)`` carries the residual
-    rotor speeds between calls; ``Ua_out (N, 4)`` receives the applied inputs.
+    rotor speeds between calls, ``mem (N, M)`` the controller's state (required
+    when it has one); ``Ua_out (N, 4)`` receives the applied inputs.
     """
+    law = _default_swarm_law(float(phi_b)) if law is None else law
+    if mem is None:
+        if law.controller.state_size:
+            raise ValueError(f"{law.controller.name} keeps a state: pass mem")
+        mem = np.zeros((states.shape[0], 0))
+    _kernels(law.controller)[1](states, u, gains, Wr, p, dt, law.settings, use_rk4, ok, Ua_out,
+                                mem)
+
+
+_default_swarm_law = functools.lru_cache(maxsize=8)(default_law)
+
+
+def _position_step(states, u, gains, Wr, p, dt, cset, use_rk4, ok, Ua_out, mem):
+    """:func:`position_controlled_step`, compiled per controller by :func:`_kernels`."""
     ref = np.zeros((4, 3))
     U = np.empty(4)
     Ua = np.empty(4)
@@ -646,7 +704,7 @@ def position_controlled_step(states, u, gains, Wr, p, dt, phi_b, use_rk4, ok, Ua
         ref[1, 0] = phi_d
         ref[2, 0] = theta_d
         trig = _angle_trig(s)
-        _smc_inputs(s, ref, gains[i], Wr[i], phi_b, p, U, trig)
+        _control(s, ref, gains[i], Wr[i], cset, p, dt, mem[i], U, trig)
         U[0] = U1
         Wr[i] = _rotor_map(U, p, Ua)
         for c in range(4):

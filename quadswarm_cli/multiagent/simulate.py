@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quadswarm_cli.controllers import Law
 from quadswarm_cli.flight.params import Vehicle
 from quadswarm_cli.flight.simulate import position_controlled_step
 from quadswarm_cli.multiagent.apf import PAIRS_MIN_AGENTS, APFGains, NeighbourList, gradient
@@ -69,8 +70,9 @@ class SwarmSetup:
     neighbour_radius: float | None = None
     assignment: np.ndarray | None = None
     vehicle: Vehicle | None = None
-    gains: np.ndarray | None = None  # (N, 8) for quadcopters
+    gains: np.ndarray | None = None  # (N, P) for quadcopters, P from the controller
     attitude_boundary_layer: float = 0.0
+    law: Law | None = None  # the quadcopters' attitude controller; None: SMC as above
     use_rk4: bool = True
     v0: np.ndarray | None = None  # (N, 3) initial velocities of point masses; None: at rest
 
@@ -102,6 +104,7 @@ def simulate_swarm(
         ok = np.ones(n, dtype=bool)
         Ua = np.zeros((n, 4))
         gains = np.ascontiguousarray(setup.gains, dtype=np.float64)
+        mem = None if setup.law is None else setup.law.memory(n)  # controller state
     else:
         x = setup.x0.astype(np.float64).copy()
         v = np.zeros_like(x) if setup.v0 is None else np.array(setup.v0, dtype=np.float64)
@@ -179,6 +182,8 @@ def simulate_swarm(
                 setup.use_rk4,
                 ok,
                 Ua,
+                setup.law,
+                mem,
             )
         else:
             if setup.planar:

@@ -43,11 +43,13 @@ def raw_terms_table(cost: Cost) -> Table:
     return table
 
 
-def gains_table(rows: Mapping[str, Sequence[float]], title: str = "Gains") -> Table:
-    """One row per named gain set, columns in the gain order of docs/model.md."""
+def gains_table(rows: Mapping[str, Sequence[float]], title: str = "Gains",
+                names: Sequence[str] = GAIN_NAMES) -> Table:
+    """One row per named gain set, columns the gains ``names`` (the controller's, in its
+    order; default the SMC's of docs/model.md)."""
     table = Table(title=title)
     table.add_column("")
-    for name in GAIN_NAMES:
+    for name in names:
         table.add_column(name, justify="right")
     for label, g in rows.items():
         table.add_row(label, *(f"{v:.4g}" for v in np.asarray(g)))

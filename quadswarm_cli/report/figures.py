@@ -45,6 +45,11 @@ GAIN_LABELS = {
     "c_theta": r"$c_\theta$ [1/s]",
     "c_psi": r"$c_\psi$ [1/s]",
 }
+_SYMBOL = {"z": "z", "phi": r"\phi", "theta": r"\theta", "psi": r"\psi"}
+_PID_UNITS = {"kp": "1/s$^2$", "ki": "1/s$^3$", "kd": "1/s"}
+#: the PID's gains (kp_z, ki_z, kd_z, kp_phi, ...)
+GAIN_LABELS.update({f"{g}_{c}": rf"$k_{{{g[1]},{s}}}$ [{u}]"
+                    for c, s in _SYMBOL.items() for g, u in _PID_UNITS.items()})
 POSITION_LABELS = ("x [m]", "y [m]", "z [m]")
 #: Up to this many agents, each has its own legend entry (above: one entry for all;
 #: above 50, thin translucent single-colour lines).

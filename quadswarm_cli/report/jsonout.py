@@ -38,8 +38,10 @@ def emit(document: Mapping[str, Any]) -> None:
     sys.stdout.flush()
 
 
-def gains_doc(gains: Any) -> dict[str, float]:
-    """``{k_z: ..., ...}`` in the gain order."""
+def gains_doc(gains: Any, names: Any = None) -> dict[str, float]:
+    """``{k_z: ..., ...}`` in the gain order of ``names`` (the controller's; default the
+    SMC's)."""
     from quadswarm_cli.flight.params import GAIN_NAMES
 
-    return {n: float(g) for n, g in zip(GAIN_NAMES, np.asarray(gains), strict=True)}
+    names = GAIN_NAMES if names is None else names
+    return {n: float(g) for n, g in zip(names, np.asarray(gains), strict=True)}

@@ -32,7 +32,6 @@ import numpy as np
 import yaml
 
 from quadswarm_cli.errors import ConfigError
-from quadswarm_cli.flight.params import GAIN_NAMES
 from quadswarm_cli.report import figures
 from quadswarm_cli.results import (
     EvaluateResult,
@@ -205,13 +204,14 @@ def _tune_figures(r: TuneResult) -> Iterator[tuple[str, Figure]]:
         costs, gbest_cost, title=f"{head}: cost of every {member}", member=member, step=step)
 
     bounds = cfg.get("bounds") or {}
-    lower = [float((bounds.get("lower") or {}).get(name, np.nan)) for name in GAIN_NAMES]
-    upper = [float((bounds.get("upper") or {}).get(name, np.nan)) for name in GAIN_NAMES]
+    names = r.gain_names
+    lower = [float((bounds.get("lower") or {}).get(name, np.nan)) for name in names]
+    upper = [float((bounds.get("upper") or {}).get(name, np.nan)) for name in names]
     if not np.all(np.isfinite(lower + upper)):  # no bounds in the config: the data's range
         lower = list(positions.min(axis=(0, 1)))
         upper = list(positions.max(axis=(0, 1)))
     yield "figA.2_gains", figures.gain_history(
-        positions, lower, upper, GAIN_NAMES, gbest=gbest, member=member, step=step,
+        positions, lower, upper, names, gbest=gbest, member=member, step=step,
         title=f"{head}: gains of every {member} inside the bounds")
 
     if r.best_response:
@@ -236,7 +236,7 @@ def _simulate_figures(r: SimulateResult) -> Iterator[tuple[str, Figure]]:
     cost = f", J = {r.cost.total:.4g}" if r.cost is not None else ""
     diverged = " DIVERGED" if r.cost is not None and r.cost.diverged else ""
     gains = cfg.get("gains") or {}
-    gain_text = ", ".join(f"{k}={float(gains[k]):.4g}" for k in GAIN_NAMES if k in gains)
+    gain_text = ", ".join(f"{k}={float(gains[k]):.4g}" for k in r.gain_names if k in gains)
     head = f"Simulation{cost}{diverged}{_mode_note(cfg)}"
     if gain_text:
         head += f"\n{gain_text}"

@@ -155,10 +155,9 @@ def read_summary(path: str | Path) -> dict[str, float]:
         kind = str(f.attrs["kind"])
         check_datasets(f, p, kind)
         if kind == "tune":
-            from quadswarm_cli.flight.params import GAIN_NAMES
-
             gains = f["best/gains"][...]
-            return {**{n: float(g) for n, g in zip(GAIN_NAMES, gains, strict=True)},
+            names = schema.strings(f["gain"])  # the controller's parameters
+            return {**{n: float(g) for n, g in zip(names, gains, strict=True)},
                     "best_cost": float(f["best/cost"].attrs["total"])}
         if kind == "swarm":
             m = schema.read_attrs(f["metrics"])

@@ -20,7 +20,6 @@ import numpy as np
 
 from quadswarm_cli.results import schema
 from quadswarm_cli.results.flight_parts import (
-    GAIN_UNITS,
     TERM_UNITS,
     read_ensemble,
     root_labels,
@@ -37,7 +36,7 @@ def header(r: EvaluateResult) -> dict:
 
 
 def write(f: h5py.File, r: EvaluateResult) -> None:
-    root_labels(f)
+    units = root_labels(f, r.controller)
     write_ensemble(f, r.ensemble)
     schema.index(f, "gain_set", len(r.labels), "evaluated gain set")
     schema.variable(f, "label", np.array(r.labels, dtype=object).astype(schema.STRING),
@@ -46,7 +45,7 @@ def write(f: h5py.File, r: EvaluateResult) -> None:
     schema.coordinate(f, "percentile", np.array(PERCENTILES), "%", "percentile over members")
     schema.labels(f, "term", tuple(r.terms), "cost term")
     schema.coordinate(f, "time", r.time, "s", "time")
-    schema.variable(f, "gains", r.gains, ("gain_set", "gain"), GAIN_UNITS, "gains")
+    schema.variable(f, "gains", r.gains, ("gain_set", "gain"), units, "gains")
     schema.variable(f, "member_cost", r.member_cost, ("gain_set", "member"), "1",
                     "J on each member")
     schema.variable(f, "J", r.J, ("gain_set", "statistic"), "1", "statistics of J")

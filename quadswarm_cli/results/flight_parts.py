@@ -4,7 +4,9 @@
 ``weighted (term, channel)``, ``raw (term, channel)``, ``settled (channel)``.
 ``<group>/response/<test>``: coordinate ``time (T,)`` s; ``y``, ``y_d (time,
 channel)``; ``u (time, input)``. The ``channel``, ``input`` and ``gain``
-coordinates live at the file's root (:func:`root_labels`).
+coordinates live at the file's root (:func:`root_labels`); ``gain`` holds the
+controller's parameter names, with the attributes ``controller`` (its kind; a file
+without it is an SMC file) and ``gain_units``.
 """
 
 from __future__ import annotations
@@ -12,21 +14,23 @@ from __future__ import annotations
 import h5py
 import numpy as np
 
-from quadswarm_cli.flight.params import GAIN_NAMES
+from quadswarm_cli.controllers import Controller
 from quadswarm_cli.results import schema
 from quadswarm_cli.results.types import Cost, Response
 
-#: units of the gains, in GAIN_NAMES order (from s' = -k sgn(s), s = c e + e')
-GAIN_UNITS = ("k_z m/s^2; k_phi, k_theta, k_psi rad/s^2; c_z, c_phi, c_theta, c_psi 1/s")
 TERM_UNITS = ("tau s; E m (z) or rad; T m s (z) or rad s; W, V N s (z) or N m s; "
               "mse m^2 (z) or rad^2")
 
 
-def root_labels(f: h5py.File) -> None:
-    """The ``gain``, ``channel`` and ``input`` coordinates of a flight file."""
-    schema.labels(f, "gain", GAIN_NAMES, "controller gain")
+def root_labels(f: h5py.File, controller: Controller) -> str:
+    """The ``gain`` (``controller``'s parameters), ``channel`` and ``input`` coordinates
+    of a flight file; returns the units text of a gain dataset."""
+    gain = schema.labels(f, "gain", controller.param_names, "controller gain")
+    gain.attrs["controller"] = controller.name
+    gain.attrs["gain_units"] = controller.units_text
     schema.labels(f, "channel")
     schema.labels(f, "input")
+    return controller.units_text
 
 
 def write_cost(group: h5py.Group, cost: Cost) -> None:

@@ -10,7 +10,6 @@ import h5py
 
 from quadswarm_cli.results import schema
 from quadswarm_cli.results.flight_parts import (
-    GAIN_UNITS,
     read_cost,
     read_responses,
     root_labels,
@@ -21,8 +20,8 @@ from quadswarm_cli.results.types import SimulateResult
 
 
 def write(f: h5py.File, r: SimulateResult) -> None:
-    root_labels(f)
-    schema.variable(f, "gains", r.gains, ("gain",), GAIN_UNITS, "gains flown")
+    units = root_labels(f, r.controller)
+    schema.variable(f, "gains", r.gains, ("gain",), units, "gains flown")
     if r.cost is not None:
         write_cost(f, r.cost)
     write_responses(f, r.responses)

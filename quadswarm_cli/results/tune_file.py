@@ -36,7 +36,6 @@ import numpy as np
 
 from quadswarm_cli.results import schema
 from quadswarm_cli.results.flight_parts import (
-    GAIN_UNITS,
     read_cost,
     read_ensemble,
     read_responses,
@@ -67,28 +66,28 @@ def header(r: TuneResult) -> dict:
 
 
 def write(f: h5py.File, r: TuneResult) -> None:
-    root_labels(f)
+    units = root_labels(f, r.controller)
     h = r.history
     g = f.create_group("history")
     g.attrs["optimizer"] = r.optimizer
     schema.index(g, "step", h.generations, "generation (0: the initial population)")
     schema.index(g, "particle", h.costs.shape[1], "member of the population")
-    schema.variable(g, "positions", h.positions, ("step", "particle", "gain"), GAIN_UNITS,
+    schema.variable(g, "positions", h.positions, ("step", "particle", "gain"), units,
                     "every member's gains")
     schema.variable(g, "costs", h.costs, ("step", "particle"), "1", "cost J of every member")
-    schema.variable(g, "best", h.best, ("step", "gain"), GAIN_UNITS, "best gains so far")
+    schema.variable(g, "best", h.best, ("step", "gain"), units, "best gains so far")
     schema.variable(g, "best_cost", h.best_cost, ("step",), "1", "best cost J so far")
     if h.weights is not None:
         schema.labels(g, "weight", ("W", "P", "G"), "PSO weight (3.2)")
         schema.variable(g, "weights", h.weights, ("step", "weight"), "1", "PSO weights (3.2)")
     if r.best_gains is not None:
         b = f.create_group("best")
-        schema.variable(b, "gains", r.best_gains, ("gain",), GAIN_UNITS, "best gains")
+        schema.variable(b, "gains", r.best_gains, ("gain",), units, "best gains")
         if r.best_cost is not None:
             write_cost(b, r.best_cost)
         write_responses(b, r.best_response)
     if r.thesis is not None:
-        _write_thesis(f, r.thesis)
+        _write_thesis(f, r.thesis, units)
     if r.ensemble is not None:
         write_ensemble(f, r.ensemble)
         if r.member_cost is not None and "best" in f:
@@ -106,11 +105,11 @@ def write(f: h5py.File, r: TuneResult) -> None:
         c.attrs["state"] = json.dumps(r.checkpoint_meta)
 
 
-def _write_thesis(f: h5py.File, t: ThesisComparison) -> None:
+def _write_thesis(f: h5py.File, t: ThesisComparison, units: str) -> None:
     g = f.create_group("thesis")
     g.attrs["table"] = t.table
     schema.index(g, "thesis_run", len(t.cost), "run of the thesis table")
-    schema.variable(g, "gains", t.gains, ("thesis_run", "gain"), GAIN_UNITS, "thesis gains")
+    schema.variable(g, "gains", t.gains, ("thesis_run", "gain"), units, "thesis gains")
     schema.variable(g, "cost", t.cost, ("thesis_run",), "1",
                     "J of the thesis gains under this run's config")
     schema.variable(g, "particles", t.particles, ("thesis_run",), "1", "thesis N")

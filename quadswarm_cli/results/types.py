@@ -14,7 +14,8 @@ HDF5). Each has
 
 Shapes follow the array conventions of the README: time first, then
 vehicles or agents, then components; channels ``[z, phi, theta, psi]``,
-gains in the order of :data:`~quadswarm_cli.flight.params.GAIN_NAMES`.
+gains ``(..., P)`` in the order of the controller's parameters (``result.gain_names``;
+the SMC's: :data:`~quadswarm_cli.flight.params.GAIN_NAMES`).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from quadswarm_cli.flight.params import CHANNELS, GAIN_NAMES
+from quadswarm_cli.flight.params import CHANNELS
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -107,6 +108,21 @@ class Result:
 
         return yaml.safe_load(self.config_yaml) or {}
 
+    @property
+    def controller(self):
+        """The :class:`~quadswarm_cli.controllers.Controller` the gains belong to: the
+        config's ``controller.kind`` (a config without one is the SMC's, as every file
+        written before controllers were pluggable)."""
+        from quadswarm_cli.controllers import CONTROLLERS
+
+        section = self.config.get("controller") or {}
+        return CONTROLLERS[section.get("kind", "smc") if isinstance(section, dict) else "smc"]
+
+    @property
+    def gain_names(self) -> tuple[str, ...]:
+        """The names of the gains, in the order of every gain array of this result."""
+        return self.controller.param_names
+
     def save(self, path: str | Path) -> Path:
         """Write the result file atomically (a temporary name, renamed when complete)."""
         from quadswarm_cli.results import save
@@ -144,7 +160,7 @@ class Result:
 class SimulateResult(Result):
     """``kind: simulate``: one gain set flown through the step and sine tests.
 
-    ``gains (8,)``, ``cost`` (:class:`Cost`), ``responses {"step", "sine"}``
+    ``gains (P,)``, ``cost`` (:class:`Cost`), ``responses {"step", "sine"}``
     (:class:`Response`; in decoupled mode column i comes from the flight
     commanding channel i).
     """
@@ -186,7 +202,7 @@ class History:
 @dataclass(frozen=True)
 class ThesisComparison:
     """The thesis's gain sets of the matching table flown under the run's own config:
-    ``gains (R, 8)``, ``cost (R,)``, and each run's ``particles``, ``steps`` and the
+    ``gains (R, 8)`` (the SMC's), ``cost (R,)``, and each run's ``particles``, ``steps`` and the
     thesis's wall time ``hours`` (R,)."""
 
     table: str
@@ -207,7 +223,7 @@ class ThesisComparison:
 class TuneResult(Result):
     """``kind: tune``: a tuning run, finished or (``partial``) in progress.
 
-    ``best_gains (8,)`` and ``best_cost`` (:class:`Cost`) of the winner,
+    ``best_gains (P,)`` and ``best_cost`` (:class:`Cost`) of the winner,
     ``best_response`` its flights, ``history`` (:class:`History`), ``thesis``
     (:class:`ThesisComparison`, when the run's setup matches a thesis table).
     A run against an ensemble also has ``ensemble``
@@ -242,10 +258,6 @@ class TuneResult(Result):
     #: where this run was checkpointed (in memory only): ``save`` removes it once the
     #: result file is written
     checkpoint_path: Path | None = field(default=None, compare=False, repr=False)
-
-    @property
-    def gain_names(self) -> tuple[str, ...]:
-        return GAIN_NAMES
 
     def save(self, path: str | Path) -> Path:
         """Write the result file atomically; then remove this run's checkpoint, if any."""
@@ -337,7 +349,7 @@ PERCENTILES: tuple[float, ...] = (5.0, 50.0, 95.0)
 class EvaluateResult(Result):
     """``quadswarm evaluate``: S gain sets flown on the M members of one ensemble.
 
-    ``labels`` (S,) where each gain set came from; ``gains (S, 8)``;
+    ``labels`` (S,) where each gain set came from; ``gains (S, P)``;
     ``member_cost (S, M)`` every member's J; ``J (S, 4)`` its
     :data:`J_STATISTICS` (median, 90th percentile, CVaR at ``cvar_alpha``, worst);
     ``terms {term: (S, 3, 4)}`` each unweighted metric's :data:`PERCENTILES` over

@@ -22,8 +22,8 @@ from quadswarm_cli.config import budget
 from quadswarm_cli.config.experiments import SimulateConfig, cost_of, flight_setup_of
 from quadswarm_cli.config.loader import apply_overrides, read_yaml, validate
 from quadswarm_cli.config.shipped import resolve
+from quadswarm_cli.controllers import CONTROLLERS
 from quadswarm_cli.errors import ConfigError
-from quadswarm_cli.flight.params import GAIN_NAMES
 from quadswarm_cli.results import EvaluateResult, new_result_fields, open_result
 from quadswarm_cli.results.types import J_STATISTICS, PERCENTILES, TuneResult
 from quadswarm_cli.tuning import thesis
@@ -31,14 +31,14 @@ from quadswarm_cli.tuning.cost import evaluate as evaluate_cost
 from quadswarm_cli.tuning.ensemble import aggregate
 
 #: the sections of a source's config that define how it is flown
-_SETUP_KEYS = ("vehicle", "simulation", "signals", "cost")
+_SETUP_KEYS = ("controller", "vehicle", "simulation", "signals", "cost")
 #: what evaluate keeps of a thesis table: (signals.mode, cost.kind)
 _THESIS_SETUP = {"3.1": ("coupled", "full"), "3.2": ("decoupled", "full"),
                  "3.3": ("coupled", "mse")}
 
 
-def _gains_dict(gains: Sequence[float]) -> dict[str, float]:
-    return {n: float(v) for n, v in zip(GAIN_NAMES, gains, strict=True)}
+def _gains_dict(gains: Sequence[float], names: Sequence[str]) -> dict[str, float]:
+    return {n: float(v) for n, v in zip(names, gains, strict=True)}
 
 
 def gain_sets_of(source: str) -> list[tuple[str, dict[str, Any]]]:
@@ -51,7 +51,8 @@ def gain_sets_of(source: str) -> list[tuple[str, dict[str, Any]]]:
         mode, kind = _THESIS_SETUP[table]
         return [(f"thesis {table} N={r.particles} kf={r.steps}",
                  {"kind": "simulate", "signals": {"mode": mode}, "cost": {"kind": kind},
-                  "gains": _gains_dict(r.gains)}) for r in thesis.runs_of(table)]
+                  "gains": _gains_dict(r.gains, CONTROLLERS["smc"].param_names)})
+                for r in thesis.runs_of(table)]
     path = Path(source)
     if path.suffix in (".h5", ".hdf5"):
         rec = open_result(path, ("tune",))
@@ -60,7 +61,8 @@ def gain_sets_of(source: str) -> list[tuple[str, dict[str, Any]]]:
         cfg = rec.config
         data = {k: cfg[k] for k in _SETUP_KEYS if k in cfg}
         return [(f"{path.stem} (tuned)", {"kind": "simulate", **data,
-                                          "gains": _gains_dict(rec.best_gains)})]
+                                          "gains": _gains_dict(rec.best_gains,
+                                                               rec.gain_names)})]
     data = read_yaml(resolve(source))
     if not isinstance(data, dict) or data.get("kind") != "simulate":
         raise ConfigError(f"{source}: a source is a tune file (.h5), a kind: simulate "
@@ -109,7 +111,7 @@ def evaluate(sources: Sequence[str], ensemble: str | Path | Mapping[str, Any],
             flown.append((label, cfg))
     first = flown[0][1]
     for label, cfg in flown[1:]:
-        for key in ("simulation", "signals", "vehicle"):
+        for key in ("controller", "simulation", "signals", "vehicle"):
             if getattr(cfg, key) != getattr(first, key):
                 raise ConfigError(f"{label}: its {key} section differs from "
                                   f"{flown[0][0]}'s; gain sets are compared under one "
@@ -118,11 +120,12 @@ def evaluate(sources: Sequence[str], ensemble: str | Path | Mapping[str, Any],
             raise ConfigError(f"{label}: cost.kind {cfg.cost.kind} differs from "
                               f"{flown[0][0]}'s {first.cost.kind}", path="cost.kind")
     setup, cost = flight_setup_of(first), cost_of(first.cost)
-    gains = np.array([cfg.gains.as_tuple() for _, cfg in flown])
+    gains = np.array([cfg.gain_vector for _, cfg in flown])
     ev = evaluate_cost(gains, setup, cost, responses=True)
     return summarize(ev, [label for label, _ in flown], gains, setup, cost,
-                     yaml.safe_dump({"sources": [str(s) for s in sources], **ens},
-                                    sort_keys=False),
+                     yaml.safe_dump({"sources": [str(s) for s in sources],
+                                     "controller": first.controller.model_dump(mode="json"),
+                                     **ens}, sort_keys=False),
                      time.perf_counter() - t0)
 
 

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
-
 from quadswarm_cli.config import budget
 from quadswarm_cli.config.experiments import SimulateConfig, cost_of, flight_setup_of
 from quadswarm_cli.config.loader import normalized_yaml
@@ -18,7 +16,7 @@ def simulate(cfg: SimulateConfig) -> SimulateResult:
     """Fly ``cfg.gains`` through the mode's tests; the cost and both responses."""
     budget.check(cfg)
     t0 = time.perf_counter()
-    gains = np.array(cfg.gains.as_tuple())
+    gains = cfg.gain_vector
     ev = evaluate(gains[None], flight_setup_of(cfg), cost_of(cfg.cost), responses=True)
     return SimulateResult(
         config_yaml=normalized_yaml(cfg), **{**new_result_fields(),

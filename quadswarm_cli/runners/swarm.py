@@ -13,7 +13,7 @@ from quadswarm_cli.config import budget
 from quadswarm_cli.config.experiments import vehicle_of
 from quadswarm_cli.config.loader import normalized_yaml
 from quadswarm_cli.config.swarm import SwarmConfig, apf_gains, initial_positions
-from quadswarm_cli.errors import ResultFileError
+from quadswarm_cli.errors import ConfigError, ResultFileError
 from quadswarm_cli.multiagent.expressions import compile_expression
 from quadswarm_cli.multiagent.metrics import (
     SwarmMetrics,
@@ -25,7 +25,6 @@ from quadswarm_cli.multiagent.safety import SafetyMetrics, safety_metrics
 from quadswarm_cli.multiagent.simulate import NodePlan, SwarmSetup, simulate_swarm
 from quadswarm_cli.multiagent.simulate import SwarmResult as SwarmTrajectory
 from quadswarm_cli.results import Check, SwarmResult, TuneResult, new_result_fields, open_result
-from quadswarm_cli.tuning.thesis import FINAL_GAINS
 
 #: on_progress(k, n_steps)
 ProgressCallback = Callable[[int, int], None]
@@ -54,16 +53,22 @@ def node_plan(cfg: SwarmConfig, n_steps: int) -> NodePlan:
 
 
 def quad_gains(cfg: SwarmConfig) -> np.ndarray:
-    """(8,) SMC gains: config, a tune result's best gains, or Table 3.1 N = 30."""
+    """(P,) gains of the agents' attitude controller: config, a tune result's best gains
+    (of the same controller), or the controller's defaults (SMC: Table 3.1 N = 30)."""
     q = cfg.quad
+    c = q.law_of().controller
     if q.gains is not None:
-        return np.array(q.gains.as_tuple())
+        return np.array([float(q.gains[n]) for n in c.param_names])
     if q.gains_from is not None:
         tuned = open_result(q.gains_from, ("tune",))
         if not isinstance(tuned, TuneResult) or tuned.best_gains is None:
             raise ResultFileError(f"{q.gains_from}: no best gains (unfinished run?)")
+        if tuned.controller != c:
+            raise ConfigError(f"{q.gains_from} holds {tuned.controller.name} gains; the agents "
+                              f"fly {c.name} (set quad.controller.kind: "
+                              f"{tuned.controller.name})", path="quad.gains_from")
         return tuned.best_gains
-    return np.array(FINAL_GAINS)
+    return np.array(c.defaults)
 
 
 def swarm_setup_of(cfg: SwarmConfig) -> SwarmSetup:
@@ -90,6 +95,7 @@ def swarm_setup_of(cfg: SwarmConfig) -> SwarmSetup:
         vehicle=vehicle_of(cfg.quad.vehicle) if quad else None,
         gains=np.tile(quad_gains(cfg), (n, 1)) if quad else None,
         attitude_boundary_layer=cfg.quad.boundary_layer if cfg.quad.law == "sat" else 0.0,
+        law=cfg.quad.law_of() if quad else None,
         use_rk4=cfg.quad.integrator == "rk4",
     )
 

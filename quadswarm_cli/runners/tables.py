@@ -47,9 +47,10 @@ def read_tune_summary(path: Path) -> TuneSummary:
             ref[(int(n), int(k))] = float(c)
     return TuneSummary(
         path=path,
-        # a run on an ensemble of plants is not a thesis table's (its J aggregates members)
-        table=None if cfg.get("ensemble") else thesis.table_of(cfg["signals"]["mode"],
-                                                               cfg["cost"]["kind"]),
+        # a run on an ensemble of plants is not a thesis table's (its J aggregates
+        # members), nor is a run of another controller than the thesis's SMC
+        table=None if cfg.get("ensemble") or r.controller.name != "smc"
+        else thesis.table_of(cfg["signals"]["mode"], cfg["cost"]["kind"]),
         optimizer=r.optimizer,
         particles=int(cfg["pso"]["particles"]),
         steps=int(cfg["pso"]["steps"]),
@@ -63,7 +64,9 @@ def read_tune_summary(path: Path) -> TuneSummary:
 
 
 def collect(results_dir: Path, warnings: list[str] | None = None) -> list[TuneSummary]:
-    """Every finished tune file directly under ``results_dir``.
+    """Every finished tune file directly under ``results_dir`` (a run of another
+    controller than the SMC, or on an ensemble, has ``table = None``: it is in no thesis
+    table).
 
     Files of other kinds and unfinished runs are passed over; a tune file that
     cannot be read (damaged, older schema) is skipped with a message appended

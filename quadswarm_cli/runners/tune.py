@@ -1,5 +1,5 @@
-"""``kind: tune``: any optimizer of the registry over the SMC gains, in memory, optionally
-checkpointed every generation."""
+"""``kind: tune``: any optimizer of the registry over the gains of any controller of the
+registry, in memory, optionally checkpointed every generation."""
 
 from __future__ import annotations
 
@@ -14,7 +14,6 @@ from quadswarm_cli.config import budget as memory
 from quadswarm_cli.config.experiments import TuneConfig, cost_of, flight_setup_of
 from quadswarm_cli.config.loader import normalized_yaml
 from quadswarm_cli.errors import ConfigError, ResultFileError, clip
-from quadswarm_cli.flight.params import GAIN_NAMES
 from quadswarm_cli.results import (
     Cost,
     History,
@@ -34,7 +33,7 @@ StepCallback = Callable[[int, int, float, int, float], None]
 
 
 class _Objective:
-    """The batched objective ``(n, 8) -> (n,)``, counting flights."""
+    """The batched objective ``(n, P) -> (n,)``, counting flights."""
 
     def __init__(self, setup: FlightSetup, cost: CostSettings):
         self.setup, self.cost = setup, cost
@@ -157,7 +156,7 @@ def tune(
             progress(rec.history.generations - 1, last, rec.history.best_cost[-1],
                      rec.evaluations, time.perf_counter() - t0)
     return _finish(rec, opt.best()[0], setup, cost, elapsed_before + time.perf_counter() - t0,
-                   ckpt)
+                   ckpt, cfg.control.name == "smc")
 
 
 def checkpoint_problem(rec: TuneResult, cfg: TuneConfig) -> str | None:
@@ -165,7 +164,8 @@ def checkpoint_problem(rec: TuneResult, cfg: TuneConfig) -> str | None:
 
     Before a run resumes, the checkpoint must be partial and hold the optimizer's
     state and a generator state; the history's arrays must have the same ``K``
-    rows, ``K - 1`` at most the budget's last generation, members of 8 gains, and
+    rows, ``K - 1`` at most the budget's last generation, members of P gains (the
+    controller's), and
     only finite numbers; the RNG state must be one numpy's PCG64 accepts. For PSO
     also: ``N = pso.particles`` members in every row, the step counter ``k = K -
     1``, ``evaluations = 2N + kN``, and the last row equal to the saved swarm.
@@ -179,8 +179,9 @@ def checkpoint_problem(rec: TuneResult, cfg: TuneConfig) -> str | None:
     members = h.costs.shape[-1] if h.costs.ndim == 2 else -1
     arrays = {"positions": h.positions, "costs": h.costs, "best": h.best,
               "best_cost": h.best_cost, **({} if h.weights is None else {"weights": h.weights})}
-    shapes = {"positions": (rows, members, len(GAIN_NAMES)), "costs": (rows, members),
-              "best": (rows, len(GAIN_NAMES)), "best_cost": (rows,), "weights": (rows, 3)}
+    P = cfg.control.P
+    shapes = {"positions": (rows, members, P), "costs": (rows, members),
+              "best": (rows, P), "best_cost": (rows,), "weights": (rows, 3)}
     for name, a in arrays.items():
         if a.shape != shapes[name]:
             return f"/history/{name} has shape {a.shape}, expected {shapes[name]}"
@@ -193,7 +194,7 @@ def checkpoint_problem(rec: TuneResult, cfg: TuneConfig) -> str | None:
     if not 1 <= rows <= last + 1:
         return f"the history's {rows} rows do not fit the budget's {last + 1} generations"
     if rec.optimizer == "pso":
-        problem = _pso_checkpoint_problem(rec, cfg.pso.particles, last)
+        problem = _pso_checkpoint_problem(rec, cfg.pso.particles, last, P)
         if problem:
             return problem
     try:
@@ -207,7 +208,7 @@ def checkpoint_problem(rec: TuneResult, cfg: TuneConfig) -> str | None:
     return None
 
 
-def _pso_checkpoint_problem(rec: TuneResult, particles: int, kf: int) -> str | None:
+def _pso_checkpoint_problem(rec: TuneResult, particles: int, kf: int, P: int) -> str | None:
     """The PSO-specific checks of :func:`checkpoint_problem`."""
     try:
         state = pso.PSOState.from_arrays(rec.checkpoint)
@@ -221,8 +222,8 @@ def _pso_checkpoint_problem(rec: TuneResult, particles: int, kf: int) -> str | N
                f", expected {(rows, 3)}"
     if h.costs.shape != (rows, n):
         return f"/history/costs has shape {h.costs.shape}, expected {(rows, n)}"
-    if dim != len(GAIN_NAMES):
-        return f"/checkpoint/x has {dim} dimensions, expected {len(GAIN_NAMES)} gains"
+    if dim != P:
+        return f"/checkpoint/x has {dim} dimensions, expected {P} gains"
     if n != particles:
         return f"/checkpoint/x has {n} particles, the config's pso.particles is {particles}"
     if state.k != rows - 1 or not 0 <= state.k <= kf:
@@ -240,11 +241,12 @@ def _pso_checkpoint_problem(rec: TuneResult, particles: int, kf: int) -> str | N
 
 
 def _finish(rec: TuneResult, best_gains: np.ndarray, setup: FlightSetup, cost: CostSettings,
-            elapsed: float, ckpt: Path | None) -> TuneResult:
-    """The finished result: the winner flown with responses, and the thesis's gain sets of
-    the matching table flown under this very config."""
+            elapsed: float, ckpt: Path | None, smc: bool) -> TuneResult:
+    """The finished result: the winner flown with responses, and (for the SMC, the
+    thesis's controller) the thesis's gain sets of the matching table flown under this
+    very config."""
     best = evaluate(best_gains[None], setup, cost, responses=True)
-    table = thesis.table_of(setup.mode, cost.kind)
+    table = thesis.table_of(setup.mode, cost.kind) if smc else None
     refs = thesis.runs_of(table) if table else []
     comparison = None
     if refs:

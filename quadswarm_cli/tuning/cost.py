@@ -23,6 +23,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from quadswarm_cli.controllers import Law
 from quadswarm_cli.flight.params import Vehicle
 from quadswarm_cli.flight.signals import Mode, SignalSpec, reference_table, signal_sets
 from quadswarm_cli.flight.simulate import (
@@ -58,6 +59,8 @@ class FlightSetup:
     ensemble: Ensemble | None = None
     #: one real plant per gain set (what the ensemble expands to; ``None``: nominal)
     plant: Plant | None = None
+    #: the controller and its settings; ``None``: SMC with ``boundary_layer``
+    law: Law | None = None
 
     @property
     def time(self) -> np.ndarray:
@@ -161,7 +164,7 @@ def _channel_view(a: np.ndarray, n: int, groups: list[int]) -> np.ndarray:
 def _flight_plan(gains: np.ndarray, setup: FlightSetup, tests: tuple[str, ...]):
     """The flights that fly N gain sets through the mode's signal sets of ``tests``.
 
-    Returns ``(tiled (G*N, 8), table (G, T, 4, 3), group (G*N,), sets)``: flight
+    Returns ``(tiled (G*N, P), table (G, T, 4, 3), group (G*N,), sets)``: flight
     ``g*N + j`` is gain set j on signal set g, and ``sets`` the ``(test, active)`` used.
     """
     n = gains.shape[0]
@@ -259,7 +262,7 @@ def evaluate_reference(
     tests = _tests(cost, responses)
     tiled, table, group, sets = _flight_plan(gains, setup, tests)
     result = fly(tiled, table, group, setup.vehicle, dt=dt, integrator=setup.integrator,
-                 boundary_layer=setup.boundary_layer, engine=setup.engine,
+                 boundary_layer=setup.boundary_layer, engine=setup.engine, law=setup.law,
                  plant=_plant_of_flights(setup, n, len(sets)))
     y, u, yd = _per_channel(result, table, sets, "step", n)
     kept = {"step": (result.time, y, u, yd)}
@@ -284,7 +287,7 @@ def evaluate_reference(
 def evaluate(
     gains: np.ndarray, setup: FlightSetup, cost: CostSettings, responses: bool = False
 ) -> Evaluation:
-    """Cost (3.3) (``cost.kind == "full"``) or (3.5) (``"mse"``) of gain sets ``(N, 8)``,
+    """Cost (3.3) (``cost.kind == "full"``) or (3.5) (``"mse"``) of gain sets ``(N, P)``,
     aggregated over ``setup.ensemble``'s members when there is one (one kernel call
     flies gain sets x members x test signals).
 
@@ -306,7 +309,7 @@ def evaluate(
         tiled, table, group, setup.vehicle, steady_rate=cost.steady_rate,
         steady_hold=cost.steady_hold, rise_fraction=RISE_FRACTION, dt=dt,
         integrator=setup.integrator, boundary_layer=setup.boundary_layer, record=responses,
-        plant=_plant_of_flights(setup, n, len(sets)),
+        plant=_plant_of_flights(setup, n, len(sets)), law=setup.law,
     )
 
     def per_channel(a: np.ndarray, test: str) -> np.ndarray:
