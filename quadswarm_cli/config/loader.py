@@ -194,8 +194,16 @@ def format_validation_error(exc: ValidationError, source: str | None) -> ConfigE
             msg = msg.removeprefix("Value error, ")
         if err["type"] == "extra_forbidden":
             msg = "unknown key (not allowed here)"
+        elif err["type"] == "union_tag_invalid" and loc:  # a tagged union inside a config
+            ctx = err.get("ctx", {})
+            msg = (f"unknown {str(ctx.get('discriminator', 'tag')).strip(chr(39))} "
+                   f"{ctx.get('tag')!r}; allowed: {ctx.get('expected_tags')}")
         elif err["type"] == "union_tag_invalid":
             msg = f"unknown experiment kind; allowed: {', '.join(KINDS)}"
+        elif err["type"] == "union_tag_not_found" and loc:
+            ctx = err.get("ctx", {})
+            path = f"{path}.{str(ctx.get('discriminator', 'kind')).strip(chr(39))}"
+            msg = "missing"
         elif err["type"] == "union_tag_not_found":
             path, msg = "kind", f"missing; one of: {', '.join(KINDS)}"
         got = err.get("input")

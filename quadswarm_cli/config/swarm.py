@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Literal
 
 import numpy as np
@@ -142,6 +143,80 @@ class APFConfig(Strict):
     a: float | None = Field(None, ge=-1e9, le=1e9)
 
 
+class _ObstacleBase(Strict):
+    radius: float = Field(ge=0, le=LENGTH_MAX, description="R, m")
+    eta: float = Field(1.0, ge=0, le=1e9, description="repulsion gain, PU m^2")
+    rho0: float = Field(1.0, gt=0, le=LENGTH_MAX,
+                        description="influence distance from the surface, m")
+
+
+class SphereObstacle(_ObstacleBase):
+    """A sphere: ``rho = |x - center| - radius``."""
+
+    kind: Literal["sphere"]
+    center: Vec3
+
+
+class CylinderObstacle(_ObstacleBase):
+    """A vertical cylinder, unbounded in z: ``rho = |(x - center)_xy| - radius``."""
+
+    kind: Literal["cylinder"]
+    center: Annotated[list[Coord], Field(min_length=2, max_length=2,
+                                         description="[x, y] of the vertical axis, m")]
+
+
+Obstacle = Annotated[SphereObstacle | CylinderObstacle, Field(discriminator="kind")]
+
+
+class BernoulliLoss(Strict):
+    """Every packet lost independently with probability ``rate``."""
+
+    model: Literal["bernoulli"] = "bernoulli"
+    rate: float = Field(0.0, ge=0, le=1, description="loss probability per packet")
+
+
+class GilbertElliottLoss(Strict):
+    """A two-state burst channel per link (docs/model.md section 6)."""
+
+    model: Literal["gilbert_elliott"]
+    p_good_bad: float = Field(ge=0, le=1, description="P(good -> bad) per exchange")
+    p_bad_good: float = Field(ge=0, le=1, description="P(bad -> good) per exchange")
+    loss_good: float = Field(0.0, ge=0, le=1, description="loss probability in state good")
+    loss_bad: float = Field(1.0, ge=0, le=1, description="loss probability in state bad")
+
+
+LossConfig = Annotated[BernoulliLoss | GilbertElliottLoss, Field(discriminator="model")]
+
+
+class CommunicationConfig(Strict):
+    """Packet loss, latency, update period and timeout of the position exchange
+    (docs/model.md section 6). The defaults are perfect communication: the thesis's."""
+
+    loss: LossConfig = BernoulliLoss()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _bernoulli_by_default(cls, data: object) -> object:
+        """``loss: {rate: 0.2}`` means Bernoulli."""
+        if isinstance(data, dict) and isinstance(data.get("loss"), dict) \
+                and "model" not in data["loss"]:
+            data = {**data, "loss": {"model": "bernoulli", **data["loss"]}}
+        return data
+    latency: float = Field(0.0, ge=0, le=1e3,
+                           description="s, a multiple of simulation.dt: a neighbour is seen "
+                                       "where it was this long ago")
+    period: float | None = Field(None, gt=0, le=1e3,
+                                 description="s between exchanges, a multiple of "
+                                             "simulation.dt; null: every step")
+    timeout: float | None = Field(1.0, gt=0, le=1e6,
+                                  description="a record older than this is dropped, s; "
+                                              "null: never")
+
+
+#: an imperfect link model keeps N x N records: at most this many agents
+COMM_MAX_AGENTS = 4000
+
+
 class ControlConfig(Strict):
     """Position law (4.83): ``u = -K sat((x' + grad V) / boundary_layer)``."""
 
@@ -210,6 +285,9 @@ class MetricsConfig(Strict):
                                       description="slower than this may be stuck, m/s; "
                                                   "null: settle_speed")
     stuck_hold: float = Field(5.0, gt=0, le=1e6, description="for at least this long, s")
+    obstacle_margin: float = Field(0.15, ge=0, le=LENGTH_MAX,
+                                   description="closer than this to an obstacle's surface is "
+                                               "a collision, m (an agent's own radius)")
     stuck_distance: float | None = Field(
         None, gt=0, le=LENGTH_MAX, description="while farther than this from every node and "
                                                "every other agent, m; null: 2 de")
@@ -270,6 +348,11 @@ class ExpectConfig(Strict):
         None, gt=0, description="after the first failure, re-formed within this, s")
     formation_error_max: float | None = Field(
         None, gt=0, description="final mean node-to-nearest-agent distance <= this, m")
+    min_obstacle_clearance_gt: float | None = Field(
+        None, ge=-LENGTH_MAX, le=LENGTH_MAX,
+        description="smallest distance of a live agent to an obstacle surface > this, m")
+    obstacle_collisions_max: int | None = Field(
+        None, ge=0, description="obstacle collisions (closer than metrics.obstacle_margin)")
     node_taken_by: list[NodeTakenBy] = []
     agent_stays: list[AgentStays] = []
     agent_resettles: list[AgentResettles] = []
@@ -322,6 +405,9 @@ class SwarmConfig(Strict):
     events: EventsConfig = EventsConfig()
     communication_radius: float | None = Field(None, gt=0, le=LENGTH_MAX,
                                                description="m; null = unlimited")
+    communication: CommunicationConfig = CommunicationConfig()
+    obstacles: list[Obstacle] = []
+    seed: int = seed_field("seed of the communication model's draws")
     assignment: list[int] | Literal["index"] | None = Field(
         None, description="node per agent (-1: any), 'index' = agent i to node i mod M")
     simulation: SwarmSimulationConfig = SwarmSimulationConfig()
@@ -345,7 +431,16 @@ class SwarmConfig(Strict):
         if self.assignment is not None and m == 0:
             raise ValueError("assignment needs at least one node")
         self.expect.check_indices(n, m, self.simulation.t_f)
+        self._check_communication(n)
         x0 = initial_positions(self.agents)
+        if self.obstacles:
+            from quadswarm_cli.multiagent.obstacles import clearance
+
+            inside = np.argwhere(clearance(x0, obstacle_arrays(self)) <= 0)
+            if len(inside):
+                i, k = inside[0]
+                raise ValueError(f"obstacles.{k}: Agent {i + 1} (index {i}) starts inside "
+                                 f"it, at {x0[i].tolist()}")
         if n > 1 and not self.agents.allow_coincident:
             from scipy.spatial import cKDTree
 
@@ -360,6 +455,49 @@ class SwarmConfig(Strict):
         except ConfigError as exc:
             raise ValueError(f"{exc.path}: {exc.message}" if exc.path else exc.message) from None
         return self
+
+
+    def _check_communication(self, n: int) -> None:
+        dt = self.simulation.dt
+        c = self.communication
+        for key, value in (("latency", c.latency), ("period", c.period)):
+            if value is not None and steps_of(value, dt) is None:
+                raise ValueError(f"communication.{key}: {value} s is not a whole number of "
+                                 f"simulation.dt = {dt} s steps")
+        if not comm_model(self).perfect and n > COMM_MAX_AGENTS:
+            raise ValueError(f"communication: an imperfect link model keeps N x N records; "
+                             f"at most {COMM_MAX_AGENTS} agents, got {n}")
+
+
+def steps_of(seconds: float, dt: float) -> int | None:
+    """``seconds`` as a whole number of steps of ``dt`` (None if it is not one)."""
+    k = round(seconds / dt)
+    return int(k) if abs(k * dt - seconds) <= 1e-9 * max(1.0, seconds) else None
+
+
+def comm_model(cfg: SwarmConfig):
+    """The :class:`~quadswarm_cli.multiagent.comm.CommModel` of a config (in steps)."""
+    from quadswarm_cli.multiagent.comm import BERNOULLI, GILBERT_ELLIOTT, CommModel
+
+    c, dt = cfg.communication, cfg.simulation.dt
+    loss = c.loss
+    common = {"latency": steps_of(c.latency, dt) or 0,
+              "period": 1 if c.period is None else max(1, steps_of(c.period, dt) or 1),
+              "timeout": -1 if c.timeout is None else int(math.floor(c.timeout / dt + 1e-9)),
+              "seed": cfg.seed}
+    if isinstance(loss, GilbertElliottLoss):
+        return CommModel(model=GILBERT_ELLIOTT, p_good_bad=loss.p_good_bad,
+                         p_bad_good=loss.p_bad_good, loss_good=loss.loss_good,
+                         loss_bad=loss.loss_bad, **common)
+    return CommModel(model=BERNOULLI, rate=loss.rate, **common)
+
+
+def obstacle_arrays(cfg: SwarmConfig):
+    """The config's obstacles as :class:`~quadswarm_cli.multiagent.obstacles.Obstacles`."""
+    from quadswarm_cli.multiagent.obstacles import Obstacles
+
+    return Obstacles.of([(o.kind, tuple(o.center), o.radius, o.eta, o.rho0)
+                         for o in cfg.obstacles])
 
 
 def initial_positions(agents: AgentsConfig) -> np.ndarray:

@@ -555,11 +555,25 @@ def gradient_reference(
     """
     (dn, d2n, wn), (dp, d2p, wp) = _all_pairs(x, nodes, node_mask, neighbour_radius, alive,
                                               assignment)
-    fan = np.where(wn, _fa_d2(d2n, g.ka, g.ks, g.a, g.cm), 0.0)
-    grad = np.sum(fan[:, :, None] * dn, axis=1)
+    grad = _node_sum(dn, d2n, wn, g)
     frp = np.where(wp, _fr_d2(d2p, g.kr, g.r, g.kl, g.cm), 0.0)
     grad -= np.sum(frp[:, :, None] * dp, axis=1)
     return grad
+
+
+def _node_sum(dn, d2n, wn, g):
+    """``sum_k fa(|x_i - nu_k|) (x_i - nu_k)`` over the weighted nodes, (N, 3)."""
+    fan = np.where(wn, _fa_d2(d2n, g.ka, g.ks, g.a, g.cm), 0.0)
+    return np.sum(fan[:, :, None] * dn, axis=1)
+
+
+def node_gradient_reference(x, nodes, g, node_mask=None, alive=None, assignment=None):
+    """The node part of :func:`gradient_reference` alone, (N, 3) PU/m."""
+    x, nodes, node_mask, _, alive, assignment = _prepare(x, nodes, node_mask, None, alive,
+                                                         assignment)
+    dn = x[:, None, :] - nodes[None, :, :]
+    wn = _node_weights(nodes, node_mask, alive, assignment, x.shape[0])
+    return _node_sum(dn, np.sum(dn * dn, axis=-1), wn, g)
 
 
 # ----------------------------------------------------------------------------- numba kernels
@@ -785,6 +799,16 @@ class NeighbourList:
         return self._pairs
 
 
+def node_gradient(x, nodes, g, node_mask, alive, assignment) -> np.ndarray:
+    """The node part of :func:`gradient`, compiled: a new ``(N, 3)`` array (inputs as
+    normalised by :func:`_prepare`)."""
+    cut_a = _gauss_cut(2.0 * g.ks / g.a, g.a)
+    # the node terms are N M evaluations: rarely worth a parallel launch
+    nodes_kernel = _grad_nodes_serial if x.shape[0] * nodes.shape[0] <= SERIAL_MAX_WORK \
+        else _grad_nodes
+    return nodes_kernel(x, nodes, node_mask, alive, assignment, g.ka, g.ks, g.a, g.cm, cut_a)
+
+
 def gradient(
     x: np.ndarray,
     nodes: np.ndarray,
@@ -833,16 +857,13 @@ def gradient(
     n = x.shape[0]
     if method == "auto":
         method = "pairs" if neighbour_radius is not None and n >= PAIRS_MIN_AGENTS else "dense"
-    cut_a = _gauss_cut(2.0 * g.ks / g.a, g.a)
     cut_r = _gauss_cut(2.0 * g.kr / g.r, g.r)
     small = n * n <= SERIAL_MAX_WORK
     if method not in ("dense", "pairs"):
         raise ValueError(f"unknown gradient method {method!r}")
     if method == "pairs" and neighbour_radius is None:
         raise ValueError('method="pairs" needs a neighbour_radius')
-    # the node terms are N M evaluations: rarely worth a parallel launch
-    nodes_kernel = _grad_nodes_serial if n * nodes.shape[0] <= SERIAL_MAX_WORK else _grad_nodes
-    out = nodes_kernel(x, nodes, node_mask, alive, assignment, g.ka, g.ks, g.a, g.cm, cut_a)
+    out = node_gradient(x, nodes, g, node_mask, alive, assignment)
     if method == "dense":
         n_chunks = 1 if small else max(1, min(2 * numba.get_num_threads(), n))
         kernel = _grad_neighbours_serial if small else _grad_neighbours

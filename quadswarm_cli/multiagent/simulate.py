@@ -7,7 +7,12 @@ Pure numerics (no I/O). Per step ``k`` (time ``t = k dt``):
    out in -z: its law becomes ``u = -K sat((x' - v_out) / phi_b)`` with
    ``v_out = (0, 0, -fail_speed)`` (planar point masses: ``v_out = 0``, they stop);
 2. the waypoint node advances when a live agent is within the switching radius;
-3. ``grad V`` (4.6)-(4.8) at every live agent, the control (4.83), held over the step;
+3. ``grad V`` (4.6)-(4.8) at every live agent, plus the obstacles' repulsion
+   (:mod:`quadswarm_cli.multiagent.obstacles`), the control (4.83), held over the
+   step. With an imperfect communication model (:mod:`quadswarm_cli.multiagent.comm`)
+   the agents exchange positions first and each feels its neighbours at its
+   records of them; with perfect communication (the default) the neighbours'
+   current positions, on the original code path;
 4. point masses: exact double-integrator step
    (:func:`~quadswarm_cli.multiagent.pointmass.pointmass_step`); quadcopters:
    :func:`~quadswarm_cli.flight.simulate.position_controlled_step` (outer loop
@@ -27,7 +32,10 @@ import numpy as np
 
 from quadswarm_cli.flight.params import Vehicle
 from quadswarm_cli.flight.simulate import position_controlled_step
+from quadswarm_cli.multiagent import obstacles as obstacle_field
 from quadswarm_cli.multiagent.apf import PAIRS_MIN_AGENTS, APFGains, NeighbourList, gradient
+from quadswarm_cli.multiagent.comm import CommModel, LinkState
+from quadswarm_cli.multiagent.obstacles import Obstacles
 from quadswarm_cli.multiagent.pointmass import pointmass_control, pointmass_step, record_steps
 
 
@@ -73,6 +81,8 @@ class SwarmSetup:
     attitude_boundary_layer: float = 0.0
     use_rk4: bool = True
     v0: np.ndarray | None = None  # (N, 3) initial velocities of point masses; None: at rest
+    obstacles: Obstacles | None = None
+    comm: CommModel | None = None  # None or perfect: every neighbour's current position
 
 
 @dataclass(frozen=True)
@@ -86,6 +96,7 @@ class SwarmResult:
     attitude: np.ndarray | None
     waypoint_reached_time: np.ndarray | None  # (W,), -1 = not reached
     diverged: np.ndarray  # (N,) bool, quadcopters that left the model's validity
+    links: dict | None = None  # LinkState.scalars() of an imperfect communication model
 
 
 def simulate_swarm(
@@ -131,6 +142,10 @@ def simulate_swarm(
     neighbours = None  # a Verlet list where gradient() takes the cKDTree pairs path
     if setup.neighbour_radius is not None and n >= PAIRS_MIN_AGENTS:
         neighbours = NeighbourList(setup.neighbour_radius)
+    links = None
+    if setup.comm is not None and not setup.comm.perfect:
+        links = LinkState(setup.comm, setup.x0)
+    obs = setup.obstacles if setup.obstacles is not None and setup.obstacles.count else None
     rec = 0
     for k in range(setup.n_steps + 1):
         t = k * dt
@@ -159,10 +174,17 @@ def simulate_swarm(
             rec += 1
         if k == setup.n_steps:
             break
-        grad = gradient(
-            pos, nodes, setup.apf, active, setup.neighbour_radius, alive, setup.assignment,
-            neighbours=neighbours,
-        )
+        if links is None:
+            grad = gradient(
+                pos, nodes, setup.apf, active, setup.neighbour_radius, alive, setup.assignment,
+                neighbours=neighbours,
+            )
+        else:
+            links.exchange(k, pos, alive, setup.neighbour_radius)
+            grad = links.gradient(k, pos, nodes, setup.apf, active, setup.neighbour_radius,
+                                  alive, setup.assignment)
+        if obs is not None:
+            obstacle_field.gradient(pos, obs, alive, grad)
         u = pointmass_control(vel, grad, setup.K, setup.phi_b)
         dead = ~alive
         if dead.any():
@@ -198,4 +220,5 @@ def simulate_swarm(
         attitude=rec_att,
         waypoint_reached_time=reached,
         diverged=~ok if quad else np.zeros(n, dtype=bool),
+        links=None if links is None else links.scalars(),
     )

@@ -636,6 +636,37 @@ def reform_vs_failure(failure_time: np.ndarray, reform_time: np.ndarray,
     return fig
 
 
+def metrics_vs_parameter(name: str, values: np.ndarray, metrics: Mapping[str, np.ndarray],
+                         units: Mapping[str, str] | None = None, title: str = "") -> Figure:
+    """Swarm metrics against a swept parameter: one panel per metric, every run a dot, the
+    median over the runs of each value a line, the interquartile range shaded.
+
+    Parameters
+    ----------
+    name : the parameter's label (x axis); values : (R,) its value per run;
+    metrics : {metric: (R,)} per run; units : {metric: unit} for the y labels.
+    """
+    units = units or {}
+    fig = _figure(4.2 * len(metrics), 4.0)
+    xs = np.unique(values)
+    for col, (metric, y) in enumerate(metrics.items()):
+        ax = fig.add_subplot(1, len(metrics), col + 1)
+        ok = np.isfinite(y)
+        ax.plot(values[ok], y[ok], "o", ms=4, alpha=0.5, label="runs")
+        q = np.array([np.nanquantile(y[values == x], [0.25, 0.5, 0.75]) if
+                      np.isfinite(y[values == x]).any() else [np.nan] * 3 for x in xs])
+        ax.plot(xs, q[:, 1], "-", lw=2, label="median")
+        ax.fill_between(xs, q[:, 0], q[:, 2], alpha=0.25, label="IQR")
+        ax.set_xlabel(name)
+        unit = units.get(metric)
+        ax.set_ylabel(f"{metric} [{unit}]" if unit else metric)
+        ax.grid(True, alpha=0.3)
+        if col == 0:
+            ax.legend(loc="best", fontsize="small")
+    fig.suptitle(title)
+    return fig
+
+
 def _limits(*arrays: np.ndarray) -> list[tuple[float, float]]:
     """Padded (lo, hi) per component over every finite point of ``arrays (..., 3)``."""
     pts = np.concatenate([a.reshape(-1, 3) for a in arrays if a is not None and a.size])

@@ -18,6 +18,15 @@ Layout: root attributes (besides the common ones) ``agent_model``, ``planar``
   ``centroid_distance (time)``, ``final_node_distance (node)`` m; the safety
   series ``ellipsoid_clearance (time)``, ``formation_error (time)`` m,
   ``connectivity (connectivity_time)``, ``stuck_since (agent)`` s;
+* ``/metrics/obstacle_clearance (time)`` m (with obstacles): the smallest distance
+  of a live agent to an obstacle surface;
+* ``/obstacles`` (with obstacles): coordinate ``obstacle``; ``kind`` (0 sphere,
+  1 vertical cylinder), ``center (obstacle, axis)`` m (a cylinder's z unused),
+  ``radius``, ``rho0`` m, ``eta`` PU m^2;
+* ``/communication``: the link model as it ran as attributes (``model``, ``rate``,
+  ``p_good_bad``, ``p_bad_good``, ``loss_good``, ``loss_bad``, ``stationary_loss``,
+  ``latency_steps``, ``period_steps``, ``timeout_steps`` (-1: never), ``seed``,
+  ``perfect``); the packet counts are in ``/metrics``;
 * ``/expect``: coordinate ``check``; ``name``, ``expected``, ``measured``
   (strings) and ``ok`` (0/1) per check (absent without ``expect:``).
 """
@@ -97,6 +106,23 @@ def write(f: h5py.File, r: SwarmResult) -> None:
                     "algebraic connectivity lambda_2 of the communication graph")
     schema.variable(m, "stuck_since", _series(r.stuck_since, np.zeros(r.n_agents), -1.0),
                     ("agent",), "s", "start of the first stuck stretch (-1: never)")
+    if len(r.obstacle_clearance):
+        schema.variable(m, "obstacle_clearance", r.obstacle_clearance, ("time",), "m",
+                        "smallest distance of a live agent to an obstacle surface")
+    if r.obstacles:
+        o = f.create_group("obstacles")
+        schema.index(o, "obstacle", len(r.obstacles["kind"]), "obstacle (0-based index)")
+        schema.labels(o, "axis")
+        schema.variable(o, "kind", r.obstacles["kind"], ("obstacle",), "1",
+                        "0 = sphere, 1 = vertical cylinder")
+        schema.variable(o, "center", r.obstacles["center"], ("obstacle", "axis"), "m",
+                        "centre (a cylinder's axis: x, y)")
+        for name, units, long in (("radius", "m", "radius"),
+                                  ("rho0", "m", "influence distance from the surface"),
+                                  ("eta", "PU m^2", "repulsion gain")):
+            schema.variable(o, name, r.obstacles[name], ("obstacle",), units, long)
+    if r.link:
+        schema.write_attrs(f.create_group("communication"), r.link)
     if r.checks:
         x = f.create_group("expect")
         schema.index(x, "check", len(r.checks), "expectation")
@@ -142,4 +168,9 @@ def read(f: h5py.File, base: dict) -> SwarmResult:
         ellipsoid_clearance=mt["ellipsoid_clearance"][...],
         formation_error=mt["formation_error"][...],
         connectivity_time=mt["connectivity_time"][...], connectivity=mt["connectivity"][...],
-        stuck_since=mt["stuck_since"][...])
+        stuck_since=mt["stuck_since"][...],
+        obstacle_clearance=mt["obstacle_clearance"][...] if "obstacle_clearance" in mt
+        else np.zeros(0),
+        obstacles={k: f["obstacles"][k][...] for k in ("kind", "center", "radius", "eta",
+                                                        "rho0")} if "obstacles" in f else {},
+        link=schema.read_attrs(f["communication"]) if "communication" in f else {})

@@ -280,7 +280,10 @@ class SwarmResult(Result):
     ``final_node_distance (M,)``; ``apf`` the potential's gains; ``checks``;
     the safety series (:mod:`quadswarm_cli.multiagent.safety`):
     ``ellipsoid_clearance``, ``formation_error (S,)``, ``connectivity (C,)`` at
-    ``connectivity_time (C,)``, ``stuck_since (N,)`` (-1: never stuck).
+    ``connectivity_time (C,)``, ``stuck_since (N,)`` (-1: never stuck);
+    ``obstacle_clearance (S,)`` and ``obstacles`` (``kind``, ``center``, ``radius``,
+    ``eta``, ``rho0`` arrays; empty without obstacles); ``link`` the communication
+    model as it ran (:func:`quadswarm_cli.runners.swarm.link_parameters`).
     """
 
     kind: ClassVar[str] = "swarm"
@@ -312,6 +315,9 @@ class SwarmResult(Result):
     connectivity_time: np.ndarray = field(default_factory=lambda: np.zeros(0))
     connectivity: np.ndarray = field(default_factory=lambda: np.zeros(0))
     stuck_since: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    obstacle_clearance: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    obstacles: dict[str, np.ndarray] = field(default_factory=dict)
+    link: dict[str, float | int | str] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:

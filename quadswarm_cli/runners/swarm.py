@@ -12,8 +12,16 @@ import numpy as np
 from quadswarm_cli.config import budget
 from quadswarm_cli.config.experiments import vehicle_of
 from quadswarm_cli.config.loader import normalized_yaml
-from quadswarm_cli.config.swarm import SwarmConfig, apf_gains, initial_positions
+from quadswarm_cli.config.swarm import (
+    SwarmConfig,
+    apf_gains,
+    comm_model,
+    initial_positions,
+    obstacle_arrays,
+)
 from quadswarm_cli.errors import ResultFileError
+from quadswarm_cli.multiagent import obstacles as obstacle_field
+from quadswarm_cli.multiagent.comm import GILBERT_ELLIOTT, CommModel
 from quadswarm_cli.multiagent.expressions import compile_expression
 from quadswarm_cli.multiagent.metrics import (
     SwarmMetrics,
@@ -91,6 +99,8 @@ def swarm_setup_of(cfg: SwarmConfig) -> SwarmSetup:
         gains=np.tile(quad_gains(cfg), (n, 1)) if quad else None,
         attitude_boundary_layer=cfg.quad.boundary_layer if cfg.quad.law == "sat" else 0.0,
         use_rk4=cfg.quad.integrator == "rk4",
+        obstacles=obstacle_arrays(cfg) if cfg.obstacles else None,
+        comm=comm_model(cfg),
     )
 
 
@@ -122,10 +132,16 @@ def summarize(cfg: SwarmConfig, res: SwarmTrajectory, met: SwarmMetrics) -> dict
         "agents_alive": int(final_alive.sum()),
         "diverged": int(res.diverged.sum()),
     }
+    if res.links is not None:
+        out.update(res.links)
     if res.waypoint_reached_time is not None:
         out["waypoints_reached"] = int(np.sum(res.waypoint_reached_time >= 0))
         out["waypoints_total"] = int(res.waypoint_reached_time.size)
     return out
+
+
+#: the value of a metric a run does not have (no obstacles: never near one)
+_ABSENT = {"min_obstacle_clearance": math.inf, "obstacle_collisions": 0}
 
 
 def check_expectations(cfg: SwarmConfig, summary: dict) -> list[Check]:
@@ -162,11 +178,14 @@ def check_expectations(cfg: SwarmConfig, summary: dict) -> list[Check]:
                           ("stuck_agents_max", "stuck_agents", "<="),
                           ("lambda2_min_gt", "lambda2_min", ">"),
                           ("reform_time_max", "reform_time", "<="),
-                          ("formation_error_max", "formation_error", "<=")):
+                          ("formation_error_max", "formation_error", "<="),
+                          ("min_obstacle_clearance_gt", "min_obstacle_clearance", ">"),
+                          ("obstacle_collisions_max", "obstacle_collisions", "<=")):
         bound = getattr(e, key)
         if bound is None:
             continue
-        got = summary.get(name, -1.0)  # reform_time: -1 without a failure or never
+        # reform_time: -1 without a failure or never; without obstacles nothing is hit
+        got = summary.get(name, _ABSENT.get(name, -1.0))
         ok = got > bound if op == ">" else (0 <= got <= bound if name == "reform_time"
                                             else got <= bound)
         add(name, f"{op} {bound}", got, ok)
@@ -189,7 +208,14 @@ def swarm(cfg: SwarmConfig, progress: ProgressCallback | None = None) -> SwarmRe
                         occupied_tol=mc.occupancy_radius, speed_threshold=mc.settle_speed,
                         node_mask=res.node_active)
     safety = _safety(cfg, setup, res)
+    clearance = np.zeros(0)
     summary = {**summarize(cfg, res, met), **safety.scalars()}
+    if setup.obstacles is not None:
+        clearance = obstacle_field.clearance_series(res.position, res.alive, setup.obstacles)
+        summary["min_obstacle_clearance"] = float(clearance.min())
+        summary["obstacle_collisions"] = obstacle_field.collision_events(
+            res.position, res.alive, setup.obstacles, mc.obstacle_margin)
+    link = link_parameters(setup.comm)
     checks = check_expectations(cfg, summary)
     checks += [Check(c.name, c.expected, c.measured, c.ok) for c in role_checks(
         res.time, res.position, res.velocity, res.alive, res.nodes, res.node_active,
@@ -215,7 +241,23 @@ def swarm(cfg: SwarmConfig, progress: ProgressCallback | None = None) -> SwarmRe
         ellipsoid_clearance=safety.ellipsoid_clearance,
         formation_error=safety.formation_error,
         connectivity_time=res.time[safety.connectivity_frames],
-        connectivity=safety.connectivity, stuck_since=safety.stuck_since)
+        connectivity=safety.connectivity, stuck_since=safety.stuck_since,
+        obstacle_clearance=clearance, link=link,
+        obstacles={} if setup.obstacles is None else {
+            "kind": setup.obstacles.kind, "center": setup.obstacles.center,
+            "radius": setup.obstacles.radius, "eta": setup.obstacles.eta,
+            "rho0": setup.obstacles.rho0})
+
+
+def link_parameters(model: CommModel) -> dict[str, float | int | str]:
+    """The communication model as it ran, in steps (for ``/communication``)."""
+    return {"model": "gilbert_elliott" if model.model == GILBERT_ELLIOTT else "bernoulli",
+            "rate": model.rate, "p_good_bad": model.p_good_bad,
+            "p_bad_good": model.p_bad_good, "loss_good": model.loss_good,
+            "loss_bad": model.loss_bad, "stationary_loss": model.stationary_loss,
+            "latency_steps": model.latency, "period_steps": model.period,
+            "timeout_steps": model.timeout, "seed": model.seed,
+            "perfect": int(model.perfect)}
 
 
 def _safety(cfg: SwarmConfig, setup: SwarmSetup, res: SwarmTrajectory) -> SafetyMetrics:

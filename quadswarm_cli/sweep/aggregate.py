@@ -211,8 +211,10 @@ def write_sweep_summary(sweep_dir: Path) -> tuple[list[SummaryRow], list[Path]]:
     write_file(md, to_markdown(sweep_dir.name, rows))
     write_file(cs, to_csv(rows))
     written = [md, cs]
-    runs = [m for group in sweep_runs(sweep_dir)[0].values() for _, m in group
+    groups = sweep_runs(sweep_dir)[0]
+    runs = [m for group in groups.values() for _, m in group
             if "failure_time" in m and "reform_time" in m]
+    written += _metrics_figure(sweep_dir, groups)
     if runs:
         from quadswarm_cli.report import figures
         from quadswarm_cli.report.plots import save_figures
@@ -225,3 +227,28 @@ def write_sweep_summary(sweep_dir: Path) -> tuple[list[SummaryRow], list[Path]]:
                   f"({len(runs)} runs)")
         written += save_figures({"sweep_reform": fig}, sweep_dir)
     return rows, written
+
+
+#: swarm metrics drawn against a swept parameter, and their units
+SWEPT_METRICS = {"min_separation": "m", "formation_error": "m"}
+
+
+def _metrics_figure(sweep_dir: Path, groups: dict) -> list[Path]:
+    """``sweep_metrics.png`` for a swarm sweep over one numeric key (e.g. the loss rate):
+    :data:`SWEPT_METRICS` against it. Nothing for other sweeps."""
+    keys = [json.loads(k) for k, runs in groups.items() if runs]
+    if len(keys) < 2 or any(len(k) != 1 for k in keys) or len({next(iter(k)) for k in keys}) != 1:
+        return []
+    name = next(iter(keys[0]))
+    runs = [(json.loads(k)[name], m) for k, group in groups.items() for _, m in group]
+    if not all(isinstance(v, int | float) and not isinstance(v, bool) for v, _ in runs) \
+            or not all(set(SWEPT_METRICS) <= set(m) for _, m in runs):
+        return []
+    from quadswarm_cli.report import figures
+    from quadswarm_cli.report.plots import save_figures
+
+    values = np.array([v for v, _ in runs], dtype=float)
+    fig = figures.metrics_vs_parameter(
+        name, values, {n: np.array([m[n] for _, m in runs], dtype=float) for n in SWEPT_METRICS},
+        SWEPT_METRICS, title=f"Sweep {sweep_dir.name}: {len(runs)} runs")
+    return save_figures({"sweep_metrics": fig}, sweep_dir)
