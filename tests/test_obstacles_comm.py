@@ -176,7 +176,7 @@ def test_latency_k_delays_what_an_agent_sees_by_exactly_k_steps():
     n, k_lat, steps = 5, 7, 40
     traj = np.random.default_rng(1).normal(size=(steps, n, 3)).cumsum(axis=0)
     alive = np.ones(n, dtype=bool)
-    links = LinkState(CommModel(latency=k_lat, timeout=-1), traj[0])
+    links = LinkState(CommModel(latency=k_lat, timeout=-1), traj[0], steps)
     for k in range(steps):
         links.exchange(k, traj[k], alive, None)
         seen = traj[max(k - k_lat, 0)]
@@ -195,8 +195,9 @@ def test_update_period_and_timeout():
     for k in range(30):
         links.exchange(k, traj[k], alive, None)
         last = k - k % period
-        assert np.array_equal(links.known[0, 1], traj[last, 1])
-        assert links.heard(k, alive)[off].all() == (k - last <= timeout)
+        fresh = k - last <= timeout
+        assert links.heard(k, alive)[off].all() == fresh
+        assert not fresh or np.array_equal(links.known[0, 1], traj[last, 1])
     # a neighbour out of range is not heard from; its record ages out
     far = traj[0].copy()
     far[3] += 100.0
@@ -219,7 +220,7 @@ def test_gilbert_elliott_long_run_loss_is_the_stationary_value():
     x = np.zeros((n, 3))
     x[:, 0] = np.arange(n)
     alive = np.ones(n, dtype=bool)
-    links = LinkState(m, x)
+    links = LinkState(m, x, 1000)
     off = ~np.eye(n, dtype=bool)
     lost_before = np.zeros((n, n), dtype=bool)
     pairs = repeats = 0
@@ -240,7 +241,7 @@ def test_gilbert_elliott_long_run_loss_is_the_stationary_value():
     cond = sum(w * (p_next_bad[s] * m.loss_bad + (1 - p_next_bad[s]) * m.loss_good)
                for s, w in ((True, lost_bad), (False, 1 - lost_bad)))
     assert abs(repeats / pairs - cond) < 0.01 and cond > 3 * m.stationary_loss
-    bern = LinkState(CommModel(model=BERNOULLI, rate=0.188, seed=4), x)
+    bern = LinkState(CommModel(model=BERNOULLI, rate=0.188, seed=4), x, 200)
     for k in range(200):
         bern.exchange(k, x, alive, None)
     assert abs(1.0 - bern.delivered / bern.sent - 0.188) < 0.005
@@ -251,19 +252,22 @@ def test_record_gradient_kernel_equals_the_reference():
     n, m = 80, 3
     g = lemma_gains(n, m, 2.0, ka=1.0, cm=0.5, cs=10.0, dl=0.01, ds=0.01)
     x = np.c_[rng.uniform(-8, 8, (n, 2)), rng.uniform(-1, 1, n)]
-    known = x[None, :, :] + rng.normal(0, 0.3, (n, n, 3))
+    latency, slots = 3, 14
+    history = x[None, :, :] + rng.normal(0, 0.3, (slots, n, 3))
     heard_at = rng.integers(-1, 20, (n, n))
     k, timeout = 20, 10
     heard = (heard_at >= 0) & (k - heard_at <= timeout)
+    known = history[np.maximum(heard_at - latency, 0) % slots, np.arange(n)[None, :]]
     nodes = rng.uniform(-5, 5, (m, 3))
     alive = rng.random(n) > 0.1
     for radius in (None, 4.0):
         ref = gradient_views_reference(x, known, heard, nodes, g, None, radius, alive)
-        got = gradient_views(x, known, heard_at, k, timeout, nodes, g, None, radius, alive)
+        got = gradient_views(x, history, heard_at, k, timeout, latency, nodes, g, None, radius,
+                             alive)
         assert np.max(np.abs(got - ref)) <= 1e-9 and np.max(np.abs(ref)) > 0.5
     # records equal to the true positions, all fresh: the thesis's gradient
-    exact = gradient_views(x, np.broadcast_to(x, (n, n, 3)).copy(), np.zeros((n, n), np.int64),
-                           0, -1, nodes, g, None, 4.0, alive)
+    exact = gradient_views(x, x[None], np.zeros((n, n), np.int64), 0, -1, 0, nodes, g, None,
+                           4.0, alive)
     np.testing.assert_allclose(exact, gradient(x, nodes, g, None, 4.0, alive), atol=1e-9)
 
 

@@ -32,9 +32,10 @@ neighbour's current position: that is today's model, and
 original code path (:attr:`CommModel.perfect`), bit for bit.
 
 Randomness: one ``numpy.random.Generator`` per run, seeded by the config's
-``seed``; per exchange one uniform draw per directed link (two with
-Gilbert-Elliott: loss, then transition), in row-major ``(i, j)`` order.
-Memory: ``N^2`` records (about 40 bytes each).
+``seed``; per exchange one float32 uniform draw per directed link (two arrays
+with Gilbert-Elliott: loss, then transition), in row-major ``(i, j)`` order.
+Memory: ``N^2`` records of 9 bytes (the step a packet arrived, the channel
+state) and the positions of the last ``latency + timeout + 1`` steps.
 
 :func:`gradient_views_reference` (numpy) and :func:`gradient_views` (numba)
 compute ``grad_{x_i} V_i`` from the records and are held equal by a test.
@@ -47,7 +48,7 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
 from quadswarm_cli.multiagent import apf
 from quadswarm_cli.multiagent.apf import APFGains
@@ -107,15 +108,14 @@ class CommModel:
         return self.lossless and self.latency == 0 and self.period == 1
 
 
-@njit(cache=True)
-def _deliver(k, src, pos, alive, radius2, model, rate, p_gb, p_bg, loss_good, loss_bad,
-             u_loss, u_state, bad, known, heard_at):
-    """One exchange at step ``k``: packets ``j -> i`` carrying ``src[j]``; returns
-    (packets sent, packets delivered)."""
+def _deliver_py(k, pos, alive, radius2, model, rate, p_gb, p_bg, loss_good, loss_bad,
+                u_loss, u_state, bad, heard_at):
+    """One exchange at step ``k``: a delivered packet ``j -> i`` sets ``heard_at[i, j] = k``;
+    returns (packets sent, packets delivered). Row ``i`` is written by one thread only."""
     n = pos.shape[0]
     sent = 0
     delivered = 0
-    for i in range(n):
+    for i in prange(n):
         if not alive[i]:
             continue
         for j in range(n):
@@ -137,28 +137,36 @@ def _deliver(k, src, pos, alive, radius2, model, rate, p_gb, p_bg, loss_good, lo
             sent += 1
             if not lost:
                 delivered += 1
-                known[i, j, 0] = src[j, 0]
-                known[i, j, 1] = src[j, 1]
-                known[i, j, 2] = src[j, 2]
                 heard_at[i, j] = k
     return sent, delivered
+
+
+_deliver, _deliver_serial = apf._compile_twice(_deliver_py)
 
 
 class LinkState:
     """Every agent's records of every other agent over one run (module docstring).
 
-    ``known (N, N, 3)`` m: ``known[i, j]`` is ``i``'s record of ``j``;
-    ``heard_at (N, N)``: the step it arrived (-1: never); ``bad (N, N)``: the
-    Gilbert-Elliott state of each link; ``sent``, ``delivered``: packet counts.
+    A record is the step ``heard_at[i, j]`` its packet arrived (-1: never); the
+    position it carries is ``x_j(max(heard_at - latency, 0))``, kept in the ring
+    ``history (H, N, 3)`` of the last ``H = latency + timeout + 1`` steps (every
+    step of the run when records never expire), so a link costs 9 bytes, not a
+    copied position. ``bad (N, N)``: the Gilbert-Elliott state of each link;
+    ``sent``, ``delivered``: packet counts. ``n_steps``: the run's length.
     """
 
-    def __init__(self, model: CommModel, x0: np.ndarray):
+    def __init__(self, model: CommModel, x0: np.ndarray, n_steps: int | None = None):
         n = x0.shape[0]
         self.model = model
         self.rng = np.random.default_rng([COMM_SALT, model.seed])
-        self.known = np.zeros((n, n, 3))
         self.heard_at = np.full((n, n), -1, dtype=np.int64)
-        self.history = np.repeat(np.asarray(x0, dtype=np.float64)[None], model.latency + 1, 0)
+        if model.timeout >= 0:
+            slots = model.latency + model.timeout + 1
+        elif n_steps is None:
+            raise ValueError("records that never expire need the run's n_steps")
+        else:
+            slots = n_steps + model.latency + 1
+        self.history = np.repeat(np.asarray(x0, dtype=np.float64)[None], slots, 0)
         if model.model == GILBERT_ELLIOTT:
             self.bad = self.rng.random((n, n)) < model.bad_fraction
         else:
@@ -171,20 +179,28 @@ class LinkState:
         """Step ``k`` with true positions ``pos (N, 3)``: remember them, and exchange
         packets if ``k`` is an exchange step."""
         m = self.model
-        slots = self.history.shape[0]
-        self.history[k % slots] = pos
+        self.history[k % self.history.shape[0]] = pos
         if k % m.period:
             return
         n = pos.shape[0]
-        u_loss = self.rng.random((n, n))
-        u_state = self.rng.random((n, n)) if m.model == GILBERT_ELLIOTT else u_loss
+        u_loss = self.rng.random((n, n), dtype=np.float32)
+        u_state = self.rng.random((n, n), dtype=np.float32) if m.model == GILBERT_ELLIOTT \
+            else u_loss
         radius2 = math.inf if radius is None else float(radius) ** 2
-        src = self.history[(k - m.latency) % slots]
-        sent, delivered = _deliver(k, src, np.ascontiguousarray(pos), alive, radius2, m.model,
-                                   m.rate, m.p_good_bad, m.p_bad_good, m.loss_good, m.loss_bad,
-                                   u_loss, u_state, self.bad, self.known, self.heard_at)
+        kernel = _deliver_serial if _serial(n) else _deliver
+        sent, delivered = kernel(k, np.ascontiguousarray(pos), alive, radius2, m.model,
+                                 m.rate, m.p_good_bad, m.p_bad_good, m.loss_good, m.loss_bad,
+                                 u_loss, u_state, self.bad, self.heard_at)
         self.sent += sent
         self.delivered += delivered
+
+    @property
+    def known(self) -> np.ndarray:
+        """(N, N, 3) m: ``known[i, j]``, the position ``i``'s record of ``j`` carries
+        (meaningless where ``heard_at`` is -1)."""
+        n = self.heard_at.shape[0]
+        src = np.maximum(self.heard_at - self.model.latency, 0) % self.history.shape[0]
+        return self.history[src, np.arange(n)[None, :]]
 
     def heard(self, k: int, alive: np.ndarray) -> np.ndarray:
         """(N, N) bool: at step ``k`` agent ``i`` holds a live record of ``j``."""
@@ -199,13 +215,19 @@ class LinkState:
                  node_mask: np.ndarray | None, radius: float | None, alive: np.ndarray,
                  assignment: np.ndarray | None) -> np.ndarray:
         """``grad_{x_i} V_i`` (4.6) at step ``k`` from the records (:func:`gradient_views`)."""
-        return gradient_views(x, self.known, self.heard_at, k, self.model.timeout, nodes, g,
-                              node_mask, radius, alive, assignment)
+        m = self.model
+        return gradient_views(x, self.history, self.heard_at, k, m.timeout, m.latency, nodes,
+                              g, node_mask, radius, alive, assignment)
 
     def scalars(self) -> dict[str, float | int]:
         """Packet counts of the run and the measured loss fraction."""
         return {"packets_sent": int(self.sent), "packets_delivered": int(self.delivered),
                 "link_loss_measured": 1.0 - self.delivered / self.sent if self.sent else 0.0}
+
+
+def _serial(n: int) -> bool:
+    """Take the serial kernels (a parallel launch costs more than N^2 small work)."""
+    return n * n <= apf.SERIAL_MAX_WORK or numba.get_num_threads() == 1
 
 
 def gradient_views_reference(x: np.ndarray, known: np.ndarray, heard: np.ndarray,
@@ -231,9 +253,11 @@ def gradient_views_reference(x: np.ndarray, known: np.ndarray, heard: np.ndarray
     return grad - np.sum(frp[:, :, None] * diff, axis=1)
 
 
-def _grad_views_py(x, known, heard_at, k, timeout, alive, radius2, kr, r, kl, cm, cut_r, out):
+def _grad_views_py(x, history, heard_at, k, timeout, latency, alive, radius2, kr, r, kl, cm,
+                   cut_r, out):
     """Subtract each agent's heard neighbours' (4.8) forces, at their records, from ``out``."""
     n = x.shape[0]
+    slots = history.shape[0]
     for i in prange(n):
         if not alive[i]:
             continue
@@ -244,9 +268,10 @@ def _grad_views_py(x, known, heard_at, k, timeout, alive, radius2, kr, r, kl, cm
             h = heard_at[i, j]
             if j == i or h < 0 or not alive[j] or (timeout >= 0 and k - h > timeout):
                 continue
-            d0 = x[i, 0] - known[i, j, 0]
-            d1 = x[i, 1] - known[i, j, 1]
-            d2 = x[i, 2] - known[i, j, 2]
+            s = max(h - latency, 0) % slots
+            d0 = x[i, 0] - history[s, j, 0]
+            d1 = x[i, 1] - history[s, j, 1]
+            d2 = x[i, 2] - history[s, j, 2]
             q = d0 * d0 + d1 * d1 + d2 * d2
             if q > radius2:
                 continue
@@ -262,20 +287,20 @@ def _grad_views_py(x, known, heard_at, k, timeout, alive, radius2, kr, r, kl, cm
 _grad_views, _grad_views_serial = apf._compile_twice(_grad_views_py)
 
 
-def gradient_views(x: np.ndarray, known: np.ndarray, heard_at: np.ndarray, k: int,
-                   timeout: int, nodes: np.ndarray, g: APFGains, node_mask=None,
-                   neighbour_radius: float | None = None, alive=None,
+def gradient_views(x: np.ndarray, history: np.ndarray, heard_at: np.ndarray, k: int,
+                   timeout: int, latency: int, nodes: np.ndarray, g: APFGains,
+                   node_mask=None, neighbour_radius: float | None = None, alive=None,
                    assignment=None) -> np.ndarray:
-    """:func:`gradient_views_reference` compiled, with ``heard`` given as ``heard_at (N, N)``
-    (step of the record, -1: none), the step ``k`` and ``timeout`` (steps, -1: never).
-    O(N^2), parallel over agents."""
+    """:func:`gradient_views_reference` compiled, with the records given as in
+    :class:`LinkState`: ``heard_at (N, N)`` (step of the record, -1: none) into the ring
+    ``history (H, N, 3)``, at step ``k``, with ``timeout`` (steps, -1: never) and
+    ``latency`` (steps). O(N^2), parallel over agents."""
     x, nodes, node_mask, radius2, alive, assignment = apf._prepare(
         x, nodes, node_mask, neighbour_radius, alive, assignment)
     out = apf.node_gradient(x, nodes, g, node_mask, alive, assignment)
     n = x.shape[0]
     cut_r = apf._gauss_cut(2.0 * g.kr / g.r, g.r)
-    small = n * n <= apf.SERIAL_MAX_WORK or numba.get_num_threads() == 1
-    kernel = _grad_views_serial if small else _grad_views
-    kernel(x, known, heard_at, int(k), int(timeout), alive, radius2, g.kr, g.r, g.kl, g.cm,
-           cut_r, out)
+    kernel = _grad_views_serial if _serial(n) else _grad_views
+    kernel(x, np.ascontiguousarray(history, dtype=np.float64), heard_at, int(k), int(timeout),
+           int(latency), alive, radius2, g.kr, g.r, g.kl, g.cm, cut_r, out)
     return out

@@ -144,7 +144,7 @@ def simulate_swarm(
         neighbours = NeighbourList(setup.neighbour_radius)
     links = None
     if setup.comm is not None and not setup.comm.perfect:
-        links = LinkState(setup.comm, setup.x0)
+        links = LinkState(setup.comm, setup.x0, setup.n_steps)
     obs = setup.obstacles if setup.obstacles is not None and setup.obstacles.count else None
     rec = 0
     for k in range(setup.n_steps + 1):

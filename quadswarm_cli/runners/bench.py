@@ -122,10 +122,14 @@ def bench_swarm(n_dense: int = 1000, n_sparse: int = 10_000, sparse_t_f: float =
     timed(warm)
     timed(validate(_swarm_case(1200, radius, 0.05)))  # JIT warm-up of both kernels
     dense = validate(_swarm_case(n_dense, None, 60.0))
+    lossy_link = {"loss": {"model": "bernoulli", "rate": 0.2}, "latency": 0.1}
+    timed(validate({**_swarm_case(50, None, 0.2), "communication": lossy_link}))  # JIT warm-up
+    dense_lossy = validate({**_swarm_case(n_dense, None, 60.0), "communication": lossy_link})
     sparse = validate(_swarm_case(n_sparse, radius, sparse_t_f))
     failure = load(shipped("failure"))
     timed(load(shipped("failure"), ["simulation.t_f=0.01", "expect={}"]))
     t_dense = timed(dense)
+    t_lossy = timed(dense_lossy)  # back to back with the perfect-link case
     t_sparse = timed(sparse)
     t_fail = timed(failure)
     return {
@@ -133,6 +137,10 @@ def bench_swarm(n_dense: int = 1000, n_sparse: int = 10_000, sparse_t_f: float =
         "dense": {"agents": n_dense, "nodes": 4, "dt": 0.01, "simulated_s": 60.0,
                   "wall_s": t_dense, "real_time_factor": 60.0 / t_dense,
                   "target_wall_s": 60.0},
+        "dense_lossy": {"agents": n_dense, "nodes": 4, "dt": 0.01, "simulated_s": 60.0,
+                        "communication": lossy_link, "wall_s": t_lossy,
+                        "real_time_factor": 60.0 / t_lossy,
+                        "ratio_to_dense": t_lossy / t_dense},
         "sparse": {"agents": n_sparse, "communication_radius": radius, "dt": 0.01,
                    "simulated_s": sparse_t_f, "wall_s": t_sparse,
                    "real_time_factor": sparse_t_f / t_sparse, "target_real_time_factor": 0.1},
