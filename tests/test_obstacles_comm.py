@@ -354,3 +354,17 @@ def _obstacle_list(name: str) -> list[dict]:
     import yaml
 
     return yaml.safe_load((CONFIGS / f"{name}.yaml").read_text())["obstacles"]
+
+
+def test_obstacles_are_drawn_and_stored(tmp_path):
+    r = qs.swarm(qs.load_config(CONFIGS / "obstacles.yaml",
+                                set=["simulation.t_f=0.5", "expect={}"]))
+    again = qs.open_result(r.save(tmp_path / "o.h5"))
+    assert again.obstacles["kind"].tolist() == [1, 1, 1, 0]
+    np.testing.assert_array_equal(again.obstacles["center"][3], [5.6, 2.0, 4.5])
+    np.testing.assert_array_equal(again.obstacle_clearance, r.obstacle_clearance)
+    assert r.metrics["min_obstacle_clearance"] == r.obstacle_clearance.min() > 0
+    figs = again.plot()
+    assert {"trajectories", "obstacles_xy"} <= set(figs)
+    top = figs["obstacles_xy"].axes[0]
+    assert len(top.patches) == 4  # one disc per obstacle

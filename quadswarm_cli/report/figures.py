@@ -373,6 +373,35 @@ def _draw_nodes(ax: Axes, node_position: np.ndarray | None, node_active: np.ndar
                    else "node (last position)")
 
 
+def _draw_obstacles(ax: Axes, obstacles: Mapping[str, np.ndarray] | None, planar: bool,
+                    z_range: tuple[float, float]) -> None:
+    """Obstacles in grey: x-y discs when planar; in 3-D, wireframe spheres and cylinders
+    (over ``z_range``, the plot's heights)."""
+    if not obstacles or not len(obstacles.get("kind", ())):
+        return
+    u = np.linspace(0, 2 * np.pi, 25)
+    label = "obstacle"
+    for kind, c, rad in zip(obstacles["kind"], obstacles["center"], obstacles["radius"],
+                            strict=True):
+        if planar:
+            from matplotlib.patches import Circle
+
+            ax.add_patch(Circle((c[0], c[1]), rad, color="0.5", alpha=0.45, label=label))
+        elif int(kind) == 1:  # vertical cylinder
+            z = np.linspace(*z_range, 2)
+            ax.plot_wireframe(c[0] + rad * np.cos(u)[None, :] + 0 * z[:, None],
+                              c[1] + rad * np.sin(u)[None, :] + 0 * z[:, None],
+                              z[:, None] + 0 * u[None, :], color="0.45", lw=0.6,
+                              rstride=1, cstride=2, label=label)
+        else:
+            v = np.linspace(0, np.pi, 13)
+            ax.plot_wireframe(c[0] + rad * np.outer(np.cos(u), np.sin(v)),
+                              c[1] + rad * np.outer(np.sin(u), np.sin(v)),
+                              c[2] + rad * np.outer(np.ones_like(u), np.cos(v)),
+                              color="0.45", lw=0.5, rstride=2, cstride=2, label=label)
+        label = "_nolegend_"
+
+
 def _start_end(ax: Axes, start: np.ndarray, end: np.ndarray, planar: bool,
                colors: Sequence[Any] | None) -> None:
     """Start (o) and end (x) of every agent; coloured like its line when ``colors``."""
@@ -408,8 +437,9 @@ def trajectories(position: np.ndarray, node_position: np.ndarray | None = None,
                  node_active: np.ndarray | None = None, *, planar: bool = False,
                  start: np.ndarray | None = None, end: np.ndarray | None = None,
                  failure_position: np.ndarray | None = None,
-                 agent_ids: Sequence[int] | None = None, title: str = "") -> Figure:
-    """Agent trajectories with start (o) and end (x) markers and the nodes.
+                 agent_ids: Sequence[int] | None = None, title: str = "",
+                 obstacles: Mapping[str, np.ndarray] | None = None) -> Figure:
+    """Agent trajectories with start (o) and end (x) markers, the nodes and the obstacles.
 
     3-D for quadcopters (Figs 4.4-4.6), an x-y plot for planar runs (Figs 4.9-4.13).
 
@@ -428,6 +458,8 @@ def trajectories(position: np.ndarray, node_position: np.ndarray | None = None,
     agent_ids : (n,) ints, optional
         Agent indices (0-based, as in the file), for the legend of a small swarm:
         index i is labelled "Agent i+1".
+    obstacles : mapping, optional
+        ``kind``, ``center``, ``radius`` arrays (as in a swarm file's ``/obstacles``).
 
     Lines: ``n`` agent lines first, then the moving nodes' paths.
     Collections: start, end, then (if any) failures, then the nodes.
@@ -450,6 +482,9 @@ def trajectories(position: np.ndarray, node_position: np.ndarray | None = None,
         ax.scatter(*_xyz(np.asarray(failure_position, dtype=float), planar), marker="v",
                    s=90, c="tab:red", edgecolors="k", zorder=6, label="failure")
     _draw_nodes(ax, node_position, node_active, planar)
+    finite = position[..., 2][np.isfinite(position[..., 2])]
+    _draw_obstacles(ax, obstacles, planar, (float(finite.min()), float(finite.max()))
+                    if finite.size else (0.0, 1.0))
     _legend(ax, loc="best")
     ax.set_title(title, fontsize="medium")
     return fig

@@ -284,7 +284,12 @@ def _swarm_figures(r: SwarmResult) -> Iterator[tuple[str, Figure]]:
     yield prefix + ("trajectories_xy" if planar else "trajectories"), figures.trajectories(
         position, node_pos, node_act, planar=planar, start=start, end=end,
         failure_position=failed, agent_ids=agents.tolist(),
-        title=f"{head}: trajectories{ends}{decimated}")
+        title=f"{head}: trajectories{ends}{decimated}", obstacles=r.obstacles or None)
+    if r.obstacles and not planar:  # seen from above, where the obstacles are in the way
+        yield prefix + "obstacles_xy", figures.trajectories(
+            position, node_pos, node_act, planar=True, start=start, end=end,
+            failure_position=failed, agent_ids=agents.tolist(), obstacles=r.obstacles,
+            title=f"{head}: trajectories seen from above{ends}{decimated}")
 
     yield ("fig4.7_positions" if failure_agent.size else "positions"), figures.positions_vs_time(
         t, position, failure_time=failure_time.tolist(), failure_agent=failure_agent.tolist(),
