@@ -358,10 +358,12 @@ def compare(
     quiet: QuietOpt = False,
     json_: JsonOpt = False,
 ) -> None:
-    """Compare the configurations of a finished tune sweep over their seeds.
+    """Compare the configurations of a finished tune or swarm sweep over their seeds.
 
-    Final cost median, IQR, min, max; evaluations to 1 % of the best cost any run
-    reached; Mann-Whitney U p-value against the baseline; convergence and box plots.
+    Tune: final cost median, IQR, min, max; evaluations to 1 % of the best cost any
+    run reached; Mann-Whitney U p-value against the baseline; convergence and box
+    plots. Swarm: every metric's median, IQR, min, max and the fraction of seeds
+    meeting each expectation.
 
     Example: quadswarm sweep sweeps/optimizers, then
     quadswarm compare sweeps/optimizers --baseline pso
@@ -370,8 +372,23 @@ def compare(
 
     from quadswarm_cli.report.compare import caption, table, write_comparison
     from quadswarm_cli.runners.compare import compare as run_compare
+    from quadswarm_cli.runners.compare import sweep_dir_of
+    from quadswarm_cli.sweep.aggregate import sweep_kind, write_swarm_comparison
 
-    result = run_compare(dir_or_sweep, baseline)
+    sweep_dir = sweep_dir_of(dir_or_sweep)
+    if sweep_kind(sweep_dir) == "swarm":
+        target = out_dir or sweep_dir / "compare"
+        rows, written = write_swarm_comparison(sweep_dir, target)
+        if json_:
+            emit({"kind": "compare", "source": str(sweep_dir),
+                  "configurations": [r.as_dict() for r in rows], "out_dir": target,
+                  "written": [str(p) for p in written]})
+            return
+        con = console(quiet)
+        con.print(written[0].read_text(), highlight=False, markup=False)
+        con.print(f"wrote {', '.join(p.name for p in written)} under {target}")
+        return
+    result = run_compare(sweep_dir, baseline)
     target = out_dir or Path(result.source) / "compare"
     written = write_comparison(result, target)
     if json_:

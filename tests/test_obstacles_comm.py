@@ -368,3 +368,35 @@ def test_obstacles_are_drawn_and_stored(tmp_path):
     assert {"trajectories", "obstacles_xy"} <= set(figs)
     top = figs["obstacles_xy"].axes[0]
     assert len(top.patches) == 4  # one disc per obstacle
+
+
+def test_compare_summarises_a_swarm_sweep_over_loss_rates(runner, tmp_path):
+    import csv
+    import json
+
+    spec = tmp_path / "loss.yaml"
+    spec.write_text(f"name: loss\nbase: {CONFIGS / 'large_swarm.yaml'}\n"
+                    "set: {simulation.t_f: 1.0, communication.latency: 0.05, "
+                    "expect: {collisions_max: 0, nodes_occupied: 4}}\n"
+                    "grid:\n  communication.loss.rate: [0.0, 0.5]\nseeds: 2\n")
+    out = tmp_path / "out"
+    assert invoke(runner, "sweep", spec, "--sync", "--out-dir", out, "-q").exit_code in (0, 1)
+    r = invoke(runner, "compare", out, "--json")
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    assert [c["configuration"] for c in doc["configurations"]] == [
+        "communication.loss.rate=0.0", "communication.loss.rate=0.5"]
+    rows = list(csv.DictReader((out / "compare" / "compare.csv").open()))
+    direct = [qs.swarm(qs.load_config(CONFIGS / "large_swarm.yaml", set=[
+        "simulation.t_f=1.0", "communication.latency=0.05", f"communication.loss.rate={p}",
+        f"seed={s}", "expect={collisions_max: 0, nodes_occupied: 4}"]))
+        for p in (0.0, 0.5) for s in (0, 1)]
+    for row, pair in zip(rows, (direct[:2], direct[2:]), strict=True):
+        loss = [d.metrics["link_loss_measured"] for d in pair]
+        assert math.isclose(float(row["link_loss_measured_median"]), float(np.median(loss)))
+        assert float(row["met:collisions"]) == np.mean(
+            [d.metrics["collisions"] == 0 for d in pair])
+        assert float(row["met:nodes_occupied"]) == np.mean(
+            [d.metrics["nodes_occupied"] == 4 for d in pair])
+    assert (out / "compare" / "sweep_metrics.png").is_file()
+    assert "| metric | median | IQR | min | max |" in (out / "compare" / "compare.md").read_text()

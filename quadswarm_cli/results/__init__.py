@@ -141,7 +141,8 @@ def read_header(path: str | Path, kinds: tuple[str, ...] = FILE_KINDS,
 #: the swarm metrics a sweep summary averages over seeds
 SWARM_SUMMARY = ("min_separation", "collisions", "nodes_occupied", "settle_time",
                  "final_nn_median", "final_centroid_distance", "ellipsoid_clearance",
-                 "formation_error", "lambda2_min", "stuck_agents", "reform_time")
+                 "formation_error", "lambda2_min", "stuck_agents", "reform_time",
+                 "min_obstacle_clearance", "obstacle_collisions", "link_loss_measured")
 
 
 def read_summary(path: str | Path) -> dict[str, float]:

@@ -233,9 +233,9 @@ def write_sweep_summary(sweep_dir: Path) -> tuple[list[SummaryRow], list[Path]]:
 SWEPT_METRICS = {"min_separation": "m", "formation_error": "m"}
 
 
-def _metrics_figure(sweep_dir: Path, groups: dict) -> list[Path]:
-    """``sweep_metrics.png`` for a swarm sweep over one numeric key (e.g. the loss rate):
-    :data:`SWEPT_METRICS` against it. Nothing for other sweeps."""
+def _metrics_figure(out_dir: Path, groups: dict, title: str | None = None) -> list[Path]:
+    """``sweep_metrics.png`` in ``out_dir`` for a swarm sweep over one numeric key (e.g.
+    the loss rate): :data:`SWEPT_METRICS` against it. Nothing for other sweeps."""
     keys = [json.loads(k) for k, runs in groups.items() if runs]
     if len(keys) < 2 or any(len(k) != 1 for k in keys) or len({next(iter(k)) for k in keys}) != 1:
         return []
@@ -250,5 +250,33 @@ def _metrics_figure(sweep_dir: Path, groups: dict) -> list[Path]:
     values = np.array([v for v, _ in runs], dtype=float)
     fig = figures.metrics_vs_parameter(
         name, values, {n: np.array([m[n] for _, m in runs], dtype=float) for n in SWEPT_METRICS},
-        SWEPT_METRICS, title=f"Sweep {sweep_dir.name}: {len(runs)} runs")
-    return save_figures({"sweep_metrics": fig}, sweep_dir)
+        SWEPT_METRICS, title=f"Sweep {title or out_dir.name}: {len(runs)} runs")
+    return save_figures({"sweep_metrics": fig}, out_dir)
+
+
+def sweep_kind(sweep_dir: Path) -> str | None:
+    """The kind of the first finished run of a sweep (``None`` if none is finished)."""
+    for row in read_index(sweep_dir / INDEX_NAME):
+        if row.status == "done":
+            try:
+                return files.root_facts(files.final_path(sweep_dir, row.hash))[0]
+            except ResultFileError:
+                continue
+    return None
+
+
+def write_swarm_comparison(sweep_dir: Path, out_dir: Path) -> tuple[list[SummaryRow],
+                                                                    list[Path]]:
+    """``quadswarm compare`` of a swarm sweep: per configuration every scalar metric's
+    median, IQR, min and max over the seeds and the fraction of seeds meeting each
+    expectation (:func:`aggregate_sweep`), as ``compare.md`` and ``compare.csv`` in
+    ``out_dir``, with ``sweep_metrics.png`` for a sweep over one numeric key."""
+    rows = aggregate_sweep(sweep_dir)
+    if not rows:
+        raise ResultFileError(f"{sweep_dir}: no finished swarm runs to compare")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    md, cs = out_dir / "compare.md", out_dir / "compare.csv"
+    write_file(md, to_markdown(sweep_dir.name, rows))
+    write_file(cs, to_csv(rows))
+    return rows, [md, cs, *_metrics_figure(out_dir, sweep_runs(sweep_dir)[0],
+                                           title=sweep_dir.name)]
