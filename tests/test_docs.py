@@ -110,7 +110,11 @@ def test_every_reproduction_command_names_a_valid_config_or_an_earlier_result():
         elif cmd == "sweep":
             from quadswarm_cli.sweep.spec import load_sweep
 
-            assert load_sweep(ROOT / args[2]).runs  # raises on a bad sweep or run
+            spec = load_sweep(ROOT / args[2])
+            assert spec.runs  # raises on a bad sweep or run
+            written.add(f"results/sweeps/{spec.name}")
+        elif cmd == "compare":
+            assert args[2] in written, f"{args[2]} is not written by an earlier sweep"
         else:
             raise AssertionError(f"unexpected command in reproduction.md: {args}")
 
