@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import io
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -48,12 +49,16 @@ def test_bad_draws_name_the_key(draw, words):
     assert "draw.apf.de" in str(info.value)
 
 
-def test_draws_need_seeds_and_a_swarm_needs_draws_for_seeds():
+def test_draws_need_seeds_and_a_kind_without_a_seed_needs_draws_for_seeds():
     base = {"kind": "swarm", "agents": {"positions": [[0, 0, 0], [3, 0, 0]]}}
     with pytest.raises(ConfigError, match="needs seeds"):
         plan_sweep({"base": base, "draw": {"apf.de": {"uniform": [2, 3]}}}, name="x")
     with pytest.raises(ConfigError, match="has no seed"):
-        plan_sweep({"base": base, "seeds": 3}, name="x")
+        plan_sweep({"base": str(Path(__file__).resolve().parents[1] / "configs"
+                                / "thesis_gains.yaml"), "seeds": 3}, name="x")
+    # a swarm has a seed (its communication model's): seeds alone set it
+    plan = plan_sweep({"base": base, "seeds": 3}, name="x")
+    assert [r.config.seed for r in plan.runs] == [0, 1, 2]
     with pytest.raises(ConfigError, match="one place only"):
         plan_sweep({"base": base, "seeds": 2, "grid": {"apf.de": [2.0, 3.0]},
                     "draw": {"apf.de": {"uniform": [2, 3]}}}, name="x")
