@@ -198,13 +198,17 @@ def format_validation_error(exc: ValidationError, source: str | None) -> ConfigE
             msg = msg.removeprefix("Value error, ")
         if err["type"] == "extra_forbidden":
             msg = "unknown key (not allowed here)"
-        elif err["type"] == "union_tag_invalid" and loc:  # a nested section's kind
+        elif err["type"] == "union_tag_invalid" and loc:  # a tagged union inside a config
             ctx = err.get("ctx") or {}
-            path = f"{path}.kind"
-            msg = (f"unknown kind {short(ctx.get('tag'))}; allowed: "
-                   f"{ctx.get('expected_tags', '')}")
+            tag = str(ctx.get("discriminator", "kind")).strip(chr(39))
+            path = f"{path}.{tag}"
+            msg = f"unknown {tag} {short(ctx.get('tag'))}; allowed: {ctx.get('expected_tags', '')}"
         elif err["type"] == "union_tag_invalid":
             msg = f"unknown experiment kind; allowed: {', '.join(KINDS)}"
+        elif err["type"] == "union_tag_not_found" and loc:
+            ctx = err.get("ctx", {})
+            path = f"{path}.{str(ctx.get('discriminator', 'kind')).strip(chr(39))}"
+            msg = "missing"
         elif err["type"] == "union_tag_not_found":
             path, msg = "kind", f"missing; one of: {', '.join(KINDS)}"
         got = err.get("input")

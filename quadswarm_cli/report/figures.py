@@ -378,6 +378,35 @@ def _draw_nodes(ax: Axes, node_position: np.ndarray | None, node_active: np.ndar
                    else "node (last position)")
 
 
+def _draw_obstacles(ax: Axes, obstacles: Mapping[str, np.ndarray] | None, planar: bool,
+                    z_range: tuple[float, float]) -> None:
+    """Obstacles in grey: x-y discs when planar; in 3-D, wireframe spheres and cylinders
+    (over ``z_range``, the plot's heights)."""
+    if not obstacles or not len(obstacles.get("kind", ())):
+        return
+    u = np.linspace(0, 2 * np.pi, 25)
+    label = "obstacle"
+    for kind, c, rad in zip(obstacles["kind"], obstacles["center"], obstacles["radius"],
+                            strict=True):
+        if planar:
+            from matplotlib.patches import Circle
+
+            ax.add_patch(Circle((c[0], c[1]), rad, color="0.5", alpha=0.45, label=label))
+        elif int(kind) == 1:  # vertical cylinder
+            z = np.linspace(*z_range, 2)
+            ax.plot_wireframe(c[0] + rad * np.cos(u)[None, :] + 0 * z[:, None],
+                              c[1] + rad * np.sin(u)[None, :] + 0 * z[:, None],
+                              z[:, None] + 0 * u[None, :], color="0.45", lw=0.6,
+                              rstride=1, cstride=2, label=label)
+        else:
+            v = np.linspace(0, np.pi, 13)
+            ax.plot_wireframe(c[0] + rad * np.outer(np.cos(u), np.sin(v)),
+                              c[1] + rad * np.outer(np.sin(u), np.sin(v)),
+                              c[2] + rad * np.outer(np.ones_like(u), np.cos(v)),
+                              color="0.45", lw=0.5, rstride=2, cstride=2, label=label)
+        label = "_nolegend_"
+
+
 def _start_end(ax: Axes, start: np.ndarray, end: np.ndarray, planar: bool,
                colors: Sequence[Any] | None) -> None:
     """Start (o) and end (x) of every agent; coloured like its line when ``colors``."""
@@ -413,8 +442,9 @@ def trajectories(position: np.ndarray, node_position: np.ndarray | None = None,
                  node_active: np.ndarray | None = None, *, planar: bool = False,
                  start: np.ndarray | None = None, end: np.ndarray | None = None,
                  failure_position: np.ndarray | None = None,
-                 agent_ids: Sequence[int] | None = None, title: str = "") -> Figure:
-    """Agent trajectories with start (o) and end (x) markers and the nodes.
+                 agent_ids: Sequence[int] | None = None, title: str = "",
+                 obstacles: Mapping[str, np.ndarray] | None = None) -> Figure:
+    """Agent trajectories with start (o) and end (x) markers, the nodes and the obstacles.
 
     3-D for quadcopters (Figs 4.4-4.6), an x-y plot for planar runs (Figs 4.9-4.13).
 
@@ -433,6 +463,8 @@ def trajectories(position: np.ndarray, node_position: np.ndarray | None = None,
     agent_ids : (n,) ints, optional
         Agent indices (0-based, as in the file), for the legend of a small swarm:
         index i is labelled "Agent i+1".
+    obstacles : mapping, optional
+        ``kind``, ``center``, ``radius`` arrays (as in a swarm file's ``/obstacles``).
 
     Lines: ``n`` agent lines first, then the moving nodes' paths.
     Collections: start, end, then (if any) failures, then the nodes.
@@ -455,6 +487,9 @@ def trajectories(position: np.ndarray, node_position: np.ndarray | None = None,
         ax.scatter(*_xyz(np.asarray(failure_position, dtype=float), planar), marker="v",
                    s=90, c="tab:red", edgecolors="k", zorder=6, label="failure")
     _draw_nodes(ax, node_position, node_active, planar)
+    finite = position[..., 2][np.isfinite(position[..., 2])]
+    _draw_obstacles(ax, obstacles, planar, (float(finite.min()), float(finite.max()))
+                    if finite.size else (0.0, 1.0))
     _legend(ax, loc="best")
     ax.set_title(title, fontsize="medium")
     return fig
@@ -638,6 +673,37 @@ def reform_vs_failure(failure_time: np.ndarray, reform_time: np.ndarray,
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize="small")
     ax.set_title(title)
+    return fig
+
+
+def metrics_vs_parameter(name: str, values: np.ndarray, metrics: Mapping[str, np.ndarray],
+                         units: Mapping[str, str] | None = None, title: str = "") -> Figure:
+    """Swarm metrics against a swept parameter: one panel per metric, every run a dot, the
+    median over the runs of each value a line, the interquartile range shaded.
+
+    Parameters
+    ----------
+    name : the parameter's label (x axis); values : (R,) its value per run;
+    metrics : {metric: (R,)} per run; units : {metric: unit} for the y labels.
+    """
+    units = units or {}
+    fig = _figure(4.2 * len(metrics), 4.0)
+    xs = np.unique(values)
+    for col, (metric, y) in enumerate(metrics.items()):
+        ax = fig.add_subplot(1, len(metrics), col + 1)
+        ok = np.isfinite(y)
+        ax.plot(values[ok], y[ok], "o", ms=4, alpha=0.5, label="runs")
+        q = np.array([np.nanquantile(y[values == x], [0.25, 0.5, 0.75]) if
+                      np.isfinite(y[values == x]).any() else [np.nan] * 3 for x in xs])
+        ax.plot(xs, q[:, 1], "-", lw=2, label="median")
+        ax.fill_between(xs, q[:, 0], q[:, 2], alpha=0.25, label="IQR")
+        ax.set_xlabel(name)
+        unit = units.get(metric)
+        ax.set_ylabel(f"{metric} [{unit}]" if unit else metric)
+        ax.grid(True, alpha=0.3)
+        if col == 0:
+            ax.legend(loc="best", fontsize="small")
+    fig.suptitle(title)
     return fig
 
 
