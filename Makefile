@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 
 SWARM_CONFIGS  := formation tracking failure lawnmower large_swarm large_swarm_de \
-	limited_comm inline inline_assigned
+	limited_comm inline inline_assigned obstacles lossy_comm
 THESIS_CONFIGS := $(sort $(wildcard configs/pso_*x*.yaml))
 
 .PHONY: install test lint nbclean bench tune reproduce repro-docs swarms figures sweep clean

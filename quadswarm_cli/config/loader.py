@@ -181,6 +181,13 @@ def _deep_copy(d: Any) -> Any:
     return d
 
 
+def _tag_key(ctx: dict) -> str:
+    """The key that selects a tagged union's member (``kind``, ``model``) from a
+    pydantic error's context; a callable discriminator selects by ``kind``."""
+    tag = str(ctx.get("discriminator", "kind")).strip(chr(39))
+    return tag if tag.isidentifier() else "kind"
+
+
 def format_validation_error(exc: ValidationError, source: str | None) -> ConfigError:
     """One message for every problem pydantic found: ``key.path: message (got value)``."""
     lines = []
@@ -200,14 +207,14 @@ def format_validation_error(exc: ValidationError, source: str | None) -> ConfigE
             msg = "unknown key (not allowed here)"
         elif err["type"] == "union_tag_invalid" and loc:  # a tagged union inside a config
             ctx = err.get("ctx") or {}
-            tag = str(ctx.get("discriminator", "kind")).strip(chr(39))
+            tag = _tag_key(ctx)
             path = f"{path}.{tag}"
             msg = f"unknown {tag} {short(ctx.get('tag'))}; allowed: {ctx.get('expected_tags', '')}"
         elif err["type"] == "union_tag_invalid":
             msg = f"unknown experiment kind; allowed: {', '.join(KINDS)}"
         elif err["type"] == "union_tag_not_found" and loc:
             ctx = err.get("ctx", {})
-            path = f"{path}.{str(ctx.get('discriminator', 'kind')).strip(chr(39))}"
+            path = f"{path}.{_tag_key(ctx)}"
             msg = "missing"
         elif err["type"] == "union_tag_not_found":
             path, msg = "kind", f"missing; one of: {', '.join(KINDS)}"
