@@ -97,8 +97,7 @@ def test_reaching_law_holds_away_from_the_surface():
 
     dt = 1e-5
     s1 = state.copy()
-    bufs = [np.empty((B, 12)) for _ in range(5)]
-    model.rk4_step(s1, U, Wr, P, dt, *bufs)
+    model.rk4_step(s1, U, Wr, P, dt)
     far = np.abs(s0) > 10 * gains[:, :4] * dt  # sgn(s) cannot change within the step
     rate = (surface(s1) - s0) / dt
     np.testing.assert_allclose(rate[far], (-gains[:, :4] * np.sign(s0))[far], atol=1e-2)

@@ -100,9 +100,8 @@ def test_an_uncontrolled_vehicle_under_a_constant_wind_force_accelerates_at_f_ov
     assert d[0, 11] == pytest.approx(0.0, abs=1e-14)
     # the position integrates to the closed form x(t) = w (t - m/c (1 - exp(-c t / m)))
     s = np.zeros((1, 12))
-    k = [np.empty((1, 12)) for _ in range(5)]
     for _ in range(1000):
-        model.rk4_step(s, np.array([[P.m * P.g, 0, 0, 0]]), 0.0, P, 1e-3, *k,
+        model.rk4_step(s, np.array([[P.m * P.g, 0, 0, 0]]), 0.0, P, 1e-3,
                        drag=(c_d / P.m, w, 0.0, 0.0))
     a = c_d / P.m
     assert s[0, 3] == pytest.approx(w * (1.0 - (1.0 - np.exp(-a)) / a), rel=1e-10)
@@ -134,9 +133,8 @@ def test_sensor_noise_changes_the_inputs_but_not_the_plants_truth():
     plant = replace(noisy, vehicles=nominal_plant(v, 1).vehicles)
     r = fly(g, tab, [0], v, plant=plant)
     s = np.zeros((1, 12))
-    k = [np.empty((1, 12)) for _ in range(5)]
     for i in range(tab.shape[1] - 1):
-        model.rk4_step(s, r.u[i], 0.0, v, 1e-3, *k)
+        model.rk4_step(s, r.u[i], 0.0, v, 1e-3)
         np.testing.assert_allclose(s[0, [5, 0, 1, 2]], r.y[i + 1, 0], rtol=0, atol=1e-12)
     # batching does not change the draws: the same vehicle alone or beside others
     both = fly(np.tile(g, (2, 1)), tab, [0, 0], P, plant=noisy.take(np.array([0, 0])))

@@ -82,14 +82,15 @@ def position_loop(ux, uy, uz, psi, phi, theta, p):
     return phi_d, theta_d, U1
 
 
-def rotor_command(U, p):
-    """Squared rotor speeds ``(Om1^2, .., Om4^2)`` that realise ``U (..., 4)``: (2.3)
-    ``Om^2 = A^-1 U`` in closed form, each clipped at 0 (a rotor cannot spin at an
-    imaginary speed) and, when the vehicle has a speed limit, at ``p.om2_max``."""
-    f1 = U[..., 0] / p.Kf
-    f2 = U[..., 1] / p.Kf
-    f3 = U[..., 2] / p.Kf
-    f4 = U[..., 3] / p.Km
+def rotor_command(u, p):
+    """Squared rotor speeds ``(Om1^2, .., Om4^2)`` that realise the inputs ``u`` (the
+    components ``U1 .. U4``): (2.3) ``Om^2 = A^-1 U`` in closed form, each clipped at 0
+    (a rotor cannot spin at an imaginary speed) and, when the vehicle has a speed
+    limit, at ``p.om2_max``."""
+    f1 = u[0] / p.Kf
+    f2 = u[1] / p.Kf
+    f3 = u[2] / p.Kf
+    f4 = u[3] / p.Km
     w1 = np.maximum(0.0, 0.25 * (f1 + f4) + 0.5 * f3)
     w2 = np.maximum(0.0, 0.25 * (f1 - f4) - 0.5 * f2)
     w3 = np.maximum(0.0, 0.25 * (f1 + f4) - 0.5 * f3)
@@ -102,32 +103,42 @@ def rotor_command(U, p):
     return w1, w2, w3, w4
 
 
+def applied_inputs(w1, w2, w3, w4, Kf, Km):
+    """The inputs (components) rotors at squared speeds ``w1 .. w4`` apply: (2.3) ``A Om^2``."""
+    return Kf * (w1 + w2 + w3 + w4), Kf * (w4 - w2), Kf * (w1 - w3), Km * (w1 - w2 + w3 - w4)
+
+
 def rotor_inputs(w1, w2, w3, w4, Kf, Km, Ua):
-    """The inputs ``Ua (..., 4)`` rotors at squared speeds ``w1 .. w4`` apply: (2.3) ``A Om^2``."""
-    Ua[..., 0] = Kf * (w1 + w2 + w3 + w4)
-    Ua[..., 1] = Kf * (w4 - w2)
-    Ua[..., 2] = Kf * (w1 - w3)
-    Ua[..., 3] = Km * (w1 - w2 + w3 - w4)
+    """:func:`applied_inputs`, written to ``Ua (..., 4)``."""
+    Ua[..., 0], Ua[..., 1], Ua[..., 2], Ua[..., 3] = applied_inputs(w1, w2, w3, w4, Kf, Km)
+
+
+def rotor_outputs(u, p):
+    """Rotor speeds from commanded inputs ``u`` (components), and the inputs the rotors
+    really apply: returns ``(ua, Wr)``, ``ua`` the applied inputs' components.
+
+    Solves (2.3) with :func:`rotor_command`; ``Wr = -Om1 + Om2 - Om3 + Om4`` is the
+    residual rotor speed (2.4), rad/s.
+
+    Actuator saturation is real only when the vehicle has a rotor speed limit
+    (``p.om2_max`` finite): then the applied inputs are ``A Om^2`` of the clipped
+    speeds. Without a limit (the default, and the thesis's idealisation) the actuators
+    deliver the commanded inputs.
+    """
+    w1, w2, w3, w4 = rotor_command(u, p)
+    if p.om2_max < np.inf:
+        ua = applied_inputs(w1, w2, w3, w4, p.Kf, p.Km)
+    else:
+        ua = (u[0], u[1], u[2], u[3])
+    return ua, -np.sqrt(w1) + np.sqrt(w2) - np.sqrt(w3) + np.sqrt(w4)
 
 
 def rotor_map(U, p, Ua):
-    """Rotor speeds from commanded inputs, and the inputs the rotors really apply.
-
-    Solves (2.3) with :func:`rotor_command` and returns the residual rotor speed
-    ``Wr = -Om1 + Om2 - Om3 + Om4`` (2.4), rad/s.
-
-    Actuator saturation is real only when the vehicle has a rotor speed limit
-    (``p.om2_max`` finite): then the applied inputs are ``Ua = A Om^2`` of the
-    clipped speeds. Without a limit (the default, and the thesis's idealisation)
-    the actuators deliver the commanded inputs, ``Ua = U``.
-    """
-    w1, w2, w3, w4 = rotor_command(U, p)
-    if p.om2_max < np.inf:
-        rotor_inputs(w1, w2, w3, w4, p.Kf, p.Km, Ua)
-    else:
-        for i in range(4):
-            Ua[..., i] = U[..., i]
-    return -np.sqrt(w1) + np.sqrt(w2) - np.sqrt(w3) + np.sqrt(w4)
+    """:func:`rotor_outputs` of ``U (..., 4)``: the applied inputs are written to
+    ``Ua (..., 4)``, the residual rotor speed ``Wr`` (2.4) is returned."""
+    ua, Wr = rotor_outputs(input_components(U), p)
+    Ua[..., 0], Ua[..., 1], Ua[..., 2], Ua[..., 3] = ua
+    return Wr
 
 
 def rotor_lag(U, p, om, decay, Kf, Km, Ua):
@@ -140,7 +151,7 @@ def rotor_lag(U, p, om, decay, Kf, Km, Ua):
     then apply ``Ua = A Om^2`` of the new speeds over the step. Returns the residual
     rotor speed (2.4) of the new speeds.
     """
-    w1, w2, w3, w4 = rotor_command(U, p)
+    w1, w2, w3, w4 = rotor_command(input_components(U), p)
     om[..., 0] = np.sqrt(w1) + (om[..., 0] - np.sqrt(w1)) * decay
     om[..., 1] = np.sqrt(w2) + (om[..., 1] - np.sqrt(w2)) * decay
     om[..., 2] = np.sqrt(w3) + (om[..., 2] - np.sqrt(w3)) * decay
@@ -223,89 +234,147 @@ def wind(t, k, key, w, turb, dt):
             w[..., 2] + w[..., 5] * bump + turb[..., 2])
 
 
-def angle_trig(state):
-    """``(sin phi, cos phi, sin theta, cos theta, sin psi, cos psi)`` of ``state``."""
-    phi = state[..., 0]
-    theta = state[..., 1]
-    psi = state[..., 2]
+def trig_of(phi, theta, psi):
+    """``(sin phi, cos phi, sin theta, cos theta, sin psi, cos psi)``."""
     return np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta), np.sin(psi), np.cos(psi)
 
 
-def stage_trig(trig, state, h, k):
-    """:func:`angle_trig` of an RK stage ``state = base + h k``, given ``trig`` of the base.
+def angle_trig(state):
+    """:func:`trig_of` the attitude of ``state (..., 12)``."""
+    return trig_of(state[..., 0], state[..., 1], state[..., 2])
+
+
+# The integrator works on states as tuples of components, ``x[i]`` the i-th state
+# component (a float in the compiled kernel, an array (B,) in numpy): its functions
+# return new tuples and write nothing, so compiled they hold the state in registers
+# and a loop over several vehicles vectorises. The functions named after the in-place
+# operations (``derivative``, ``rk4_step``, ``euler_step``, ``diverged``) apply them to
+# arrays ``(..., 12)``.
+def components(state):
+    """``(state[..., 0], .., state[..., 11])``."""
+    a = state
+    return (a[..., 0], a[..., 1], a[..., 2], a[..., 3], a[..., 4], a[..., 5], a[..., 6],
+            a[..., 7], a[..., 8], a[..., 9], a[..., 10], a[..., 11])
+
+
+def input_components(U):
+    """``(U[..., 0], .., U[..., 3])``."""
+    return U[..., 0], U[..., 1], U[..., 2], U[..., 3]
+
+
+def stage_trig(trig, x, h, k):
+    """:func:`trig_of` the attitude of an RK stage ``x = base + h k``, given ``trig`` of
+    the base.
 
     Here (the reference) the plain formula, evaluated afresh; the compiled kernel
     swaps in angle addition from ``trig`` (:mod:`quadswarm_cli.flight.simulate`).
     """
-    return angle_trig(state)
+    return trig_of(x[0], x[1], x[2])
 
 
-def derivative(state, Ua, Wr, p, out, trig=None, drag=None):
-    """State derivative of the vehicle (2.1) under applied inputs ``Ua`` (..., 4);
-    ``trig`` is :func:`angle_trig` of ``state`` (computed if not given).
+def rates(x, Ua, Wr, p, trig, drag=None):
+    """State derivative (2.1) of the state ``x`` (components) under applied inputs ``Ua``
+    (components); ``trig`` is :func:`trig_of` its attitude. Returns the components.
 
     ``drag = (c_d / m, wx, wy, wz)``: the wind force ``c_d (w - v)`` (linear drag on
     the air-relative velocity, N) divided by the mass, added to the translational
     accelerations; ``None`` (no wind) leaves (2.1) as it is."""
-    if trig is None:
-        trig = angle_trig(state)
-    dphi = state[..., 6]
-    dtheta = state[..., 7]
-    dpsi = state[..., 8]
-    for i in range(6):
-        out[..., i] = state[..., i + 6]
+    dphi = x[6]
+    dtheta = x[7]
+    dpsi = x[8]
     sphi, cphi, sth, cth, spsi, cpsi = trig
-    thrust = Ua[..., 0] / p.m
-    out[..., 6] = p.b1 * Ua[..., 1] + p.a1 * dtheta * dpsi - p.a2 * dtheta * Wr  # (2.1)
-    out[..., 7] = p.b2 * Ua[..., 2] + p.a3 * dphi * dpsi + p.a4 * dphi * Wr
-    out[..., 8] = p.b3 * Ua[..., 3] + p.a5 * dphi * dtheta
-    out[..., 9] = thrust * (sphi * spsi + cphi * cpsi * sth)
-    out[..., 10] = thrust * (cphi * spsi * sth - cpsi * sphi)
-    out[..., 11] = thrust * cphi * cth - p.g
+    thrust = Ua[0] / p.m
+    ddphi = p.b1 * Ua[1] + p.a1 * dtheta * dpsi - p.a2 * dtheta * Wr  # (2.1)
+    ddtheta = p.b2 * Ua[2] + p.a3 * dphi * dpsi + p.a4 * dphi * Wr
+    ddpsi = p.b3 * Ua[3] + p.a5 * dphi * dtheta
+    ddx = thrust * (sphi * spsi + cphi * cpsi * sth)
+    ddy = thrust * (cphi * spsi * sth - cpsi * sphi)
+    ddz = thrust * cphi * cth - p.g
     if drag is not None:
-        out[..., 9] += drag[0] * (drag[1] - state[..., 9])
-        out[..., 10] += drag[0] * (drag[2] - state[..., 10])
-        out[..., 11] += drag[0] * (drag[3] - state[..., 11])
+        ddx = ddx + drag[0] * (drag[1] - x[9])
+        ddy = ddy + drag[0] * (drag[2] - x[10])
+        ddz = ddz + drag[0] * (drag[3] - x[11])
+    return (x[6], x[7], x[8], x[9], x[10], x[11], ddphi, ddtheta, ddpsi, ddx, ddy, ddz)
 
 
-def rk4_step(state, Ua, Wr, p, dt, k1, k2, k3, k4, tmp, trig=None, drag=None):
-    """One classical Runge-Kutta step in place, inputs (and the wind of ``drag``) held
-    (zero-order hold); ``trig``: :func:`angle_trig` of ``state`` if already known."""
+def axpy(x, h, k):
+    """The components of ``x + h k``."""
+    return (x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3],
+            x[4] + h * k[4], x[5] + h * k[5], x[6] + h * k[6], x[7] + h * k[7],
+            x[8] + h * k[8], x[9] + h * k[9], x[10] + h * k[10], x[11] + h * k[11])
+
+
+def _rk4_sum(x, w, k1, k2, k3, k4, i):
+    return x[i] + w * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+def rk4(x, Ua, Wr, p, dt, trig, drag=None):
+    """One classical Runge-Kutta step of ``x`` (components), inputs (and the wind of
+    ``drag``) held (zero-order hold); ``trig``: :func:`trig_of` the attitude of ``x``.
+    Returns the new components."""
+    h = 0.5 * dt
+    k1 = rates(x, Ua, Wr, p, trig, drag)
+    t = axpy(x, h, k1)
+    k2 = rates(t, Ua, Wr, p, stage_trig(trig, t, h, k1), drag)
+    t = axpy(x, h, k2)
+    k3 = rates(t, Ua, Wr, p, stage_trig(trig, t, h, k2), drag)
+    t = axpy(x, dt, k3)
+    k4 = rates(t, Ua, Wr, p, stage_trig(trig, t, dt, k3), drag)
+    w = dt / 6.0
+    return (_rk4_sum(x, w, k1, k2, k3, k4, 0), _rk4_sum(x, w, k1, k2, k3, k4, 1),
+            _rk4_sum(x, w, k1, k2, k3, k4, 2), _rk4_sum(x, w, k1, k2, k3, k4, 3),
+            _rk4_sum(x, w, k1, k2, k3, k4, 4), _rk4_sum(x, w, k1, k2, k3, k4, 5),
+            _rk4_sum(x, w, k1, k2, k3, k4, 6), _rk4_sum(x, w, k1, k2, k3, k4, 7),
+            _rk4_sum(x, w, k1, k2, k3, k4, 8), _rk4_sum(x, w, k1, k2, k3, k4, 9),
+            _rk4_sum(x, w, k1, k2, k3, k4, 10), _rk4_sum(x, w, k1, k2, k3, k4, 11))
+
+
+def euler(x, Ua, Wr, p, dt, trig, drag=None):
+    """One explicit Euler step of ``x`` (components), inputs held; as :func:`rk4`."""
+    return axpy(x, dt, rates(x, Ua, Wr, p, trig, drag))
+
+
+def _beyond(v):
+    return (np.abs(v) >= DIVERGENCE_LIMIT) | np.isnan(v)
+
+
+def is_diverged(x):
+    """True where the state ``x`` (components) has left the region where the model and
+    (2.6) are valid: a non-finite component, one with magnitude >= ``DIVERGENCE_LIMIT``,
+    or ``|phi|``/``|theta|`` >= ``ATTITUDE_LIMIT`` (the vehicle has flipped)."""
+    flipped = (np.abs(x[0]) >= ATTITUDE_LIMIT) | (np.abs(x[1]) >= ATTITUDE_LIMIT)
+    return (flipped | _beyond(x[0]) | _beyond(x[1]) | _beyond(x[2]) | _beyond(x[3])
+            | _beyond(x[4]) | _beyond(x[5]) | _beyond(x[6]) | _beyond(x[7]) | _beyond(x[8])
+            | _beyond(x[9]) | _beyond(x[10]) | _beyond(x[11]))
+
+
+def _store(out, x):
+    for i in range(12):
+        out[..., i] = x[i]
+
+
+def derivative(state, Ua, Wr, p, out, trig=None, drag=None):
+    """:func:`rates` of ``state (..., 12)`` under ``Ua (..., 4)``, written to ``out``;
+    ``trig`` is :func:`angle_trig` of ``state`` (computed if not given)."""
     if trig is None:
         trig = angle_trig(state)
-    derivative(state, Ua, Wr, p, k1, trig, drag)
-    for i in range(12):
-        tmp[..., i] = state[..., i] + 0.5 * dt * k1[..., i]
-    derivative(tmp, Ua, Wr, p, k2, stage_trig(trig, tmp, 0.5 * dt, k1), drag)
-    for i in range(12):
-        tmp[..., i] = state[..., i] + 0.5 * dt * k2[..., i]
-    derivative(tmp, Ua, Wr, p, k3, stage_trig(trig, tmp, 0.5 * dt, k2), drag)
-    for i in range(12):
-        tmp[..., i] = state[..., i] + dt * k3[..., i]
-    derivative(tmp, Ua, Wr, p, k4, stage_trig(trig, tmp, dt, k3), drag)
-    for i in range(12):
-        state[..., i] = state[..., i] + dt / 6.0 * (
-            k1[..., i] + 2.0 * k2[..., i] + 2.0 * k3[..., i] + k4[..., i]
-        )
+    _store(out, rates(components(state), input_components(Ua), Wr, p, trig, drag))
 
 
-def euler_step(state, Ua, Wr, p, dt, k1, trig=None, drag=None):
-    """One explicit Euler step in place, inputs held; ``trig`` as in :func:`rk4_step`."""
+def rk4_step(state, Ua, Wr, p, dt, trig=None, drag=None):
+    """:func:`rk4` of ``state (..., 12)`` in place; ``trig`` as in :func:`derivative`."""
     if trig is None:
         trig = angle_trig(state)
-    derivative(state, Ua, Wr, p, k1, trig, drag)
-    for i in range(12):
-        state[..., i] = state[..., i] + dt * k1[..., i]
+    _store(state, rk4(components(state), input_components(Ua), Wr, p, dt, trig, drag))
+
+
+def euler_step(state, Ua, Wr, p, dt, trig=None, drag=None):
+    """:func:`euler` of ``state (..., 12)`` in place; ``trig`` as in :func:`derivative`."""
+    if trig is None:
+        trig = angle_trig(state)
+    _store(state, euler(components(state), input_components(Ua), Wr, p, dt, trig, drag))
 
 
 def diverged(state):
-    """True where a state has left the region where the model and (2.6) are valid.
-
-    Non-finite values, any component with magnitude >= ``DIVERGENCE_LIMIT``, or
-    ``|phi|``/``|theta|`` >= ``ATTITUDE_LIMIT`` (the vehicle has flipped).
-    """
-    bad = (np.abs(state[..., 0]) >= ATTITUDE_LIMIT) | (np.abs(state[..., 1]) >= ATTITUDE_LIMIT)
-    for i in range(12):
-        x = state[..., i]
-        bad = bad | (np.abs(x) >= DIVERGENCE_LIMIT) | np.isnan(x)
-    return bad
+    """:func:`is_diverged` of ``state (..., 12)``."""
+    return is_diverged(components(state))

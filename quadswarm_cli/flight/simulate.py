@@ -29,7 +29,6 @@ Integrator = Literal["rk4", "euler"]
 
 _jit = numba.njit(cache=True, error_model="numpy", inline="always")
 _switching = _jit(model.switching)
-_diverged = _jit(model.diverged)
 
 
 # The jitted functions call each other by their module-level names in ``model``;
@@ -51,21 +50,26 @@ _COS_H = tuple((-1.0) ** j / math.factorial(2 * j) for j in range(1, 7))
 
 
 @_jit
-def _shifted(s, c, h, angle):
-    """``(sin, cos)`` of ``angle = a + h`` from ``s = sin a``, ``c = cos a`` by angle addition.
-
+def _shift_series(s, c, h):
+    """``(sin, cos)`` of ``a + h`` from ``s = sin a``, ``c = cos a`` by angle addition,
     ``sin h``, ``cos h`` by their series to ``h^11``/``h^12``: for ``|h| <= SHIFT_MAX``
     the first neglected term is below 2e-23, so the result is as good as libm's (a
-    rounding or two); beyond, libm.
-    """
-    if abs(h) > SHIFT_MAX:
-        return np.sin(angle), np.cos(angle)
+    rounding or two)."""
     h2 = h * h
     sh = h + h * h2 * (_SIN_H[0] + h2 * (_SIN_H[1] + h2 * (_SIN_H[2] + h2 * (
         _SIN_H[3] + h2 * _SIN_H[4]))))
     ch = 1.0 + h2 * (_COS_H[0] + h2 * (_COS_H[1] + h2 * (_COS_H[2] + h2 * (
         _COS_H[3] + h2 * (_COS_H[4] + h2 * _COS_H[5])))))
     return s * ch + c * sh, c * ch - s * sh
+
+
+@_jit
+def _shifted(s, c, h, angle):
+    """``(sin, cos)`` of ``angle = a + h``: :func:`_shift_series` for ``|h| <= SHIFT_MAX``,
+    beyond, libm."""
+    if abs(h) > SHIFT_MAX:
+        return np.sin(angle), np.cos(angle)
+    return _shift_series(s, c, h)
 
 
 @_jit
@@ -79,38 +83,49 @@ def _stage_trig(trig, state, h, k):
     return sphi, cphi, sth, cth, spsi, cpsi
 
 
-_angle_trig = _jit(model.angle_trig)
+_trig_of = _jit(model.trig_of)
+_angle_trig = _jit(_rebind(model.angle_trig, trig_of=_trig_of))
+_is_diverged = _jit(_rebind(model.is_diverged, _beyond=_jit(model._beyond)))
+_components = _jit(model.components)
+_input_components = _jit(model.input_components)
 _rotor_command = _jit(model.rotor_command)
-_rotor_inputs = _jit(model.rotor_inputs)
-_rotor_map = _jit(_rebind(model.rotor_map, rotor_command=_rotor_command,
-                          rotor_inputs=_rotor_inputs))
+_applied_inputs = _jit(model.applied_inputs)
+_rotor_inputs = _jit(_rebind(model.rotor_inputs, applied_inputs=_applied_inputs))
+_rotor_outputs = _jit(_rebind(model.rotor_outputs, rotor_command=_rotor_command,
+                              applied_inputs=_applied_inputs))
+_rotor_map = _jit(_rebind(model.rotor_map, rotor_outputs=_rotor_outputs,
+                          input_components=_input_components))
 _rotor_lag = _jit(_rebind(model.rotor_lag, rotor_command=_rotor_command,
-                          rotor_inputs=_rotor_inputs))
+                          rotor_inputs=_rotor_inputs, input_components=_input_components))
 _mix = _jit(model._mix)
 _gaussian = _jit(_rebind(model.gaussian, _mix=_mix))
 _measure = _jit(_rebind(model.measure, gaussian=_gaussian))
 _wind = _jit(_rebind(model.wind, gaussian=_gaussian))
-_derivative = _jit(_rebind(model.derivative, angle_trig=_angle_trig))
 _smc_inputs = _jit(_rebind(model.smc_inputs, switching=_switching, angle_trig=_angle_trig))
-_rk4_step = _jit(_rebind(model.rk4_step, derivative=_derivative, angle_trig=_angle_trig,
-                         stage_trig=_stage_trig))
-_euler_step = _jit(_rebind(model.euler_step, derivative=_derivative, angle_trig=_angle_trig))
+_rates = _jit(model.rates)
+_axpy = _jit(model.axpy)
+_rk4_sum = _jit(model._rk4_sum)
+_rk4 = _jit(_rebind(model.rk4, rates=_rates, axpy=_axpy, _rk4_sum=_rk4_sum,
+                    stage_trig=_stage_trig))
+_euler = _jit(_rebind(model.euler, rates=_rates, axpy=_axpy))
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _advance(s, Ua, Wr, p, dt, use_rk4, work, trig, drag=None):
+def _advance(s, Ua, Wr, p, dt, use_rk4, trig, drag=None):
     """The step both flight loops take: integrate ``s (12,)`` over ``dt`` with the
-    inputs ``Ua`` (and the wind of ``drag``, see ``model.derivative``) held; a state
-    that diverges is restored and False is returned. ``work (6, 12)`` is scratch;
-    ``trig`` is ``angle_trig(s)`` (the control's too, when it measures the truth)."""
-    work[5] = s
+    inputs ``Ua (4,)`` (and the wind of ``drag``, see ``model.rates``) held; a state
+    that would diverge is left as it was and False is returned. ``trig`` is
+    ``angle_trig(s)`` (the control's too, when it measures the truth)."""
+    x = _components(s)
+    ua = _input_components(Ua)
     if use_rk4:
-        _rk4_step(s, Ua, Wr, p, dt, work[0], work[1], work[2], work[3], work[4], trig, drag)
+        x = _rk4(x, ua, Wr, p, dt, trig, drag)
     else:
-        _euler_step(s, Ua, Wr, p, dt, work[0], trig, drag)
-    if _diverged(s):
-        s[:] = work[5]
+        x = _euler(x, ua, Wr, p, dt, trig, drag)
+    if _is_diverged(x):
         return False
+    s[0], s[1], s[2], s[3], s[4], s[5] = x[0], x[1], x[2], x[3], x[4], x[5]
+    s[6], s[7], s[8], s[9], s[10], s[11] = x[6], x[7], x[8], x[9], x[10], x[11]
     return True
 
 
@@ -191,20 +206,42 @@ def _plant_vehicle(r):
                    r[12], r[13], r[14], r[15], r[16], r[17])
 
 
+@_jit
+def _sample(k, n_steps, s, Ua, table, g, record, y, u, b, stats, ybuf, acc, j):
+    """Record sample ``k`` of vehicle ``b`` (state ``s``, applied inputs ``Ua``, signal
+    set ``g``) and add it to its flight's sums ``acc[j] = (sum |e|, sum e^2, sum |U|)``
+    and channel samples ``ybuf[j]`` (left Riemann sums: the last sample only in e^2).
+    Indices, not views: a view costs two reference-count updates."""
+    if record:
+        y[b, k, 0] = s[5]
+        y[b, k, 1] = s[0]
+        y[b, k, 2] = s[1]
+        y[b, k, 3] = s[2]
+        for c in range(4):
+            u[b, k, c] = Ua[c]
+    if stats:
+        for c in range(4):
+            yc = s[5] if c == 0 else s[c - 1]
+            ybuf[j, k, c] = yc
+            e = yc - table[g, k, c, 0]
+            acc[j, 1, c] += e * e
+            if k < n_steps:
+                acc[j, 0, c] += abs(e)
+                acc[j, 2, c] += abs(Ua[c])
+
+
 def _fly_one(b, gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record, y, u, div_step,
              stats, rate_dt, hold, rise_fraction, f_stats, i_stats, plant=None, ext=None,
              keys=None, std=None, n_ctrl=1, n_delay=0):
-    """Vehicle ``b`` of :func:`_fly_kernel`."""
+    """Vehicle ``b`` of :func:`_fly_kernel` with its real plant (the kernel flies the
+    ideal plant in lanes, :func:`_fly_lanes`, bit-identical to this loop with
+    ``plant=None``)."""
     s = x0[b].copy()
     ref = table[group[b]]
     U = np.empty(4)
     Ua = np.zeros(4)
-    work = np.empty((6, 12))
-    yk = np.empty(4)
-    abs_e = np.zeros(4)
-    sq_e = np.zeros(4)
-    ua_sum = np.zeros(4)
-    ybuf = np.empty((n_steps + 1 if stats else 0, 4))
+    acc = np.zeros((1, 3, 4))
+    ybuf = np.empty((1, n_steps + 1 if stats else 0, 4))
     Wr = 0.0  # hover: all rotors equal
     frozen = False
     div_step[b] = -1
@@ -250,43 +287,208 @@ def _fly_one(b, gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record,
                     Wr_p = Wr
             if lag:
                 Wr_p = _rotor_lag(Ucmd, p, om, decay, pv.Kf, pv.Km, Ua)
-        yk[0] = s[5]
-        yk[1] = s[0]
-        yk[2] = s[1]
-        yk[3] = s[2]
-        if record:
-            for c in range(4):
-                y[b, k, c] = yk[c]
-                u[b, k, c] = Ua[c]
-        if stats:
-            for c in range(4):
-                ybuf[k, c] = yk[c]
-                e = yk[c] - ref[k, c, 0]
-                sq_e[c] += e * e
-                if k < n_steps:  # left Riemann sums
-                    abs_e[c] += abs(e)
-                    ua_sum[c] += abs(Ua[c])
+        _sample(k, n_steps, s, Ua, table, group[b], record, y, u, b, stats, ybuf, acc, 0)
         if frozen or k == n_steps:
             continue
         if plant is None:
-            ok = _advance(s, Ua, Wr, p, dt, use_rk4, work, trig)
+            ok = _advance(s, Ua, Wr, p, dt, use_rk4, trig)
         elif cdm > 0.0:
             wx, wy, wz = _wind(k * dt, k, key, wpar, turb, dt)
-            ok = _advance(s, Ua, Wr_p, pv, dt, use_rk4, work, trig, (cdm, wx, wy, wz))
+            ok = _advance(s, Ua, Wr_p, pv, dt, use_rk4, trig, (cdm, wx, wy, wz))
         else:
-            ok = _advance(s, Ua, Wr_p, pv, dt, use_rk4, work, trig)
+            ok = _advance(s, Ua, Wr_p, pv, dt, use_rk4, trig)
         if not ok:
             frozen = True
             div_step[b] = k + 1
     if stats:
-        _flight_stats(ybuf, ref, ua_sum, abs_e, sq_e, rate_dt, dt, hold, rise_fraction,
+        _flight_stats(ybuf[0], ref, acc[0, 2], acc[0, 0], acc[0, 1], rate_dt, dt, hold,
+                      rise_fraction,
                       f_stats[b], i_stats[b])
 
 
-# The ideal plant's loop is inlined into the parallel loop (as fast as before the plant
-# existed); the real plant's is called (numba's parfors cannot lower its Vehicle rows).
-_fly_one_inline = numba.njit(cache=True, error_model="numpy", inline="always")(_fly_one)
+# The real plant's loop is called (numba's parfors cannot lower its Vehicle rows).
 _fly_one_call = numba.njit(cache=True, error_model="numpy")(_fly_one)
+
+#: Vehicles the ideal-plant kernel advances together.
+LANES = 8
+# Rows of a lane block's array ``W (_ROWS * LANES,)``: ``W[r * LANES + j]`` is row ``r``
+# of vehicle (lane) ``j``: its state, its state after the step, the commanded and the
+# applied inputs, ``Wr`` and the base sin/cos of the step. Rows at constant offsets of
+# one flat array cannot overlap and the maths keeps the state in registers (tuples),
+# so LLVM vectorises the loops over the lanes.
+_S, _NEW, _UC, _UA, _WR, _TR = 0, 12, 24, 28, 32, 33
+_ROWS = 39
+
+
+@_jit
+def _series_shifted(s, c, h):
+    """:func:`_shifted` without its libm branch (vectorisable): NaN past ``SHIFT_MAX``,
+    which makes the step's state non-finite, so that the lane kernel takes that
+    vehicle's step again with :func:`_advance`."""
+    sa, ca = _shift_series(s, c, h)
+    far = abs(h) > SHIFT_MAX
+    return (np.nan if far else sa), (np.nan if far else ca)
+
+
+@_jit
+def _series_stage_trig(trig, x, h, k):
+    sphi, cphi = _series_shifted(trig[0], trig[1], h * k[0])
+    sth, cth = _series_shifted(trig[2], trig[3], h * k[1])
+    spsi, cpsi = _series_shifted(trig[4], trig[5], h * k[2])
+    return sphi, cphi, sth, cth, spsi, cpsi
+
+
+_rk4_series = _jit(_rebind(model.rk4, rates=_rates, axpy=_axpy, _rk4_sum=_rk4_sum,
+                           stage_trig=_series_stage_trig))
+
+
+@_jit
+def _lane_state(W, r, j):
+    """Rows ``r .. r + 11`` of lane ``j``: a state's components."""
+    L = LANES
+    return (W[r * L + j], W[(r + 1) * L + j], W[(r + 2) * L + j], W[(r + 3) * L + j],
+            W[(r + 4) * L + j], W[(r + 5) * L + j], W[(r + 6) * L + j], W[(r + 7) * L + j],
+            W[(r + 8) * L + j], W[(r + 9) * L + j], W[(r + 10) * L + j], W[(r + 11) * L + j])
+
+
+@_jit
+def _lane_set_state(W, r, j, x):
+    L = LANES
+    W[r * L + j], W[(r + 1) * L + j], W[(r + 2) * L + j] = x[0], x[1], x[2]
+    W[(r + 3) * L + j], W[(r + 4) * L + j], W[(r + 5) * L + j] = x[3], x[4], x[5]
+    W[(r + 6) * L + j], W[(r + 7) * L + j], W[(r + 8) * L + j] = x[6], x[7], x[8]
+    W[(r + 9) * L + j], W[(r + 10) * L + j], W[(r + 11) * L + j] = x[9], x[10], x[11]
+
+
+@_jit
+def _lane_trig(W, j):
+    L = LANES
+    return (W[_TR * L + j], W[(_TR + 1) * L + j], W[(_TR + 2) * L + j],
+            W[(_TR + 3) * L + j], W[(_TR + 4) * L + j], W[(_TR + 5) * L + j])
+
+
+@_jit
+def _lane_inputs(W, r, j):
+    L = LANES
+    return W[r * L + j], W[(r + 1) * L + j], W[(r + 2) * L + j], W[(r + 3) * L + j]
+
+
+@_jit
+def _lane_set_inputs(W, r, j, u):
+    L = LANES
+    W[r * L + j], W[(r + 1) * L + j], W[(r + 2) * L + j], W[(r + 3) * L + j] = u
+
+
+@numba.njit(cache=True, error_model="numpy")  # not inlined: inlined it does not vectorise
+def _lane_steps(W, n, p, dt, use_rk4, step, bad):
+    """Lanes ``0 .. n-1`` of ``W``: the rotor map of the commanded inputs (rows ``_UC``)
+    into the applied inputs and ``Wr``, then, if ``step``, the integration over ``dt``
+    (inputs held) into rows ``_NEW``; ``bad[j]``: lane ``j``'s step diverged or met an
+    RK stage increment past ``SHIFT_MAX`` (the caller takes it again with
+    :func:`_advance`). Branch-free over the lanes: the loops vectorise (``n`` must not
+    be a compile-time constant, or LLVM unrolls them instead)."""
+    L = LANES
+    for j in range(n):
+        ua, Wr = _rotor_outputs(_lane_inputs(W, _UC, j), p)
+        _lane_set_inputs(W, _UA, j, ua)
+        W[_WR * L + j] = Wr
+    if not step:
+        return
+    if use_rk4:
+        for j in range(n):
+            x = _rk4_series(_lane_state(W, _S, j), _lane_inputs(W, _UA, j), W[_WR * L + j], p,
+                            dt, _lane_trig(W, j), None)
+            _lane_set_state(W, _NEW, j, x)
+            bad[j] = _is_diverged(x)
+    else:
+        for j in range(n):
+            x = _euler(_lane_state(W, _S, j), _lane_inputs(W, _UA, j), W[_WR * L + j], p, dt,
+                       _lane_trig(W, j), None)
+            _lane_set_state(W, _NEW, j, x)
+            bad[j] = _is_diverged(x)
+
+
+def _fly_lanes(b0, gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record, y, u,
+               div_step, stats, rate_dt, hold, rise_fraction, f_stats, i_stats):
+    """Vehicles ``b0 .. b0 + LANES - 1`` of :func:`_fly_kernel` (ideal plant), advanced
+    together: the control per vehicle, the rotor map and the integration of all lanes
+    at once. A block past the batch's end repeats its last vehicle (flown, not
+    written). Bit-identical to the one-vehicle loop :func:`_fly_one`."""
+    B = gains.shape[0]
+    L = LANES
+    n = min(L, B)  # lanes flown (not a compile-time constant: see _lane_steps)
+    n_live = min(n, B - b0)
+    W = np.zeros(_ROWS * L)
+    bad = np.zeros(L, dtype=np.bool_)
+    U = np.empty(4)
+    Ua = np.empty(4)
+    sv = np.empty(12)
+    vb = np.empty(L, dtype=np.int64)
+    frozen = np.zeros(L, dtype=np.bool_)
+    acc = np.zeros((L, 3, 4))
+    ybuf = np.empty((L, n_steps + 1 if stats else 0, 4))
+    ref_k = np.empty((4, 3))
+    gains_b = np.empty(8)
+    for j in range(n):
+        b = b0 + min(j, n_live - 1)
+        vb[j] = b
+        for i in range(12):
+            W[(_S + i) * L + j] = x0[b, i]
+        W[_WR * L + j] = 0.0  # hover: all rotors equal
+        if j < n_live:
+            div_step[b] = -1
+    for k in range(n_steps + 1):
+        for j in range(n):  # the control, vehicle by vehicle
+            if frozen[j]:
+                continue
+            b = vb[j]
+            g = group[b]
+            for i in range(12):
+                sv[i] = W[(_S + i) * L + j]
+            for c in range(4):
+                for i in range(3):
+                    ref_k[c, i] = table[g, k, c, i]
+            for i in range(8):
+                gains_b[i] = gains[b, i]
+            trig = _angle_trig(sv)  # one sin/cos per angle for the control and stage 1
+            _smc_inputs(sv, ref_k, gains_b, W[_WR * L + j], phi_b, p, U, trig)
+            W[_TR * L + j], W[(_TR + 1) * L + j], W[(_TR + 2) * L + j] = trig[:3]
+            W[(_TR + 3) * L + j], W[(_TR + 4) * L + j], W[(_TR + 5) * L + j] = trig[3:]
+            for c in range(4):
+                W[(_UC + c) * L + j] = U[c]
+        _lane_steps(W, n, p, dt, use_rk4, k < n_steps, bad)
+        for j in range(n):
+            if frozen[j]:
+                for c in range(4):
+                    W[(_UA + c) * L + j] = 0.0
+            for i in range(12):
+                sv[i] = W[(_S + i) * L + j]
+            for c in range(4):
+                Ua[c] = W[(_UA + c) * L + j]
+            if j < n_live:
+                _sample(k, n_steps, sv, Ua, table, group[vb[j]], record, y, u, vb[j], stats,
+                        ybuf, acc, j)
+            if frozen[j] or k == n_steps:
+                continue
+            if bad[j]:  # again, as the one-vehicle loop takes it
+                if _advance(sv, Ua, W[_WR * L + j], p, dt, use_rk4, _lane_trig(W, j)):
+                    for i in range(12):
+                        W[(_S + i) * L + j] = sv[i]
+                else:
+                    frozen[j] = True
+                    if j < n_live:
+                        div_step[vb[j]] = k + 1
+            else:
+                for i in range(12):
+                    W[(_S + i) * L + j] = W[(_NEW + i) * L + j]
+    if stats:
+        for j in range(n_live):
+            b = vb[j]
+            _flight_stats(ybuf[j], table[group[b]], acc[j, 2], acc[j, 0], acc[j, 1], rate_dt,
+                          dt, hold, rise_fraction, f_stats[b], i_stats[b])
+
+
+_fly_lanes_inline = numba.njit(cache=True, error_model="numpy", inline="always")(_fly_lanes)
 
 
 @numba.njit(parallel=True, cache=True, error_model="numpy")
@@ -297,16 +499,17 @@ def _fly_kernel(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record,
 
     ``plant`` is :attr:`Plant.vehicles` and ``ext .. n_delay`` the rest of
     :meth:`Plant.kernel_args`; ``plant=None`` compiles the ideal-plant loop, in which
-    none of the realism exists."""
-    for b in numba.prange(gains.shape[0]):
-        if plant is None:
-            _fly_one_inline(b, gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record,
-                            y, u, div_step, stats, rate_dt, hold, rise_fraction, f_stats,
-                            i_stats)
-        else:
+    none of the realism exists: blocks of ``LANES`` vehicles (:func:`_fly_lanes`)."""
+    if plant is None:
+        for blk in numba.prange((gains.shape[0] + LANES - 1) // LANES):
+            _fly_lanes_inline(blk * LANES, gains, table, group, x0, p, dt, n_steps, use_rk4,
+                              phi_b, record, y, u, div_step, stats, rate_dt, hold,
+                              rise_fraction, f_stats, i_stats)
+    else:
+        for b in numba.prange(gains.shape[0]):
             _fly_one_call(b, gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record,
                           y, u, div_step, stats, rate_dt, hold, rise_fraction, f_stats,
-                          i_stats, plant, ext, keys, std, n_ctrl, n_delay)
+                              i_stats, plant, ext, keys, std, n_ctrl, n_delay)
 
 
 def _fly_reference(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, y, u, div_step,
@@ -315,7 +518,6 @@ def _fly_reference(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, y, u
     s = x0.copy()
     U = np.empty((B, 4))
     Ua = np.zeros((B, 4))
-    k1, k2, k3, k4, tmp = (np.empty((B, 12)) for _ in range(5))
     Wr = np.zeros(B)
     frozen = np.zeros(B, dtype=bool)
     div_step[:] = -1
@@ -362,9 +564,9 @@ def _fly_reference(gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, y, u
             step_p, step_Wr = pv, Wr_p
             drag = (cdm, *model.wind(k * dt, k, keys, wpar, turb, dt))
         if use_rk4:
-            model.rk4_step(s, Ua, step_Wr, step_p, dt, k1, k2, k3, k4, tmp, drag=drag)
+            model.rk4_step(s, Ua, step_Wr, step_p, dt, drag=drag)
         else:
-            model.euler_step(s, Ua, step_Wr, step_p, dt, k1, drag=drag)
+            model.euler_step(s, Ua, step_Wr, step_p, dt, drag=drag)
         bad = model.diverged(s) & ~frozen
         div_step[bad] = k + 1
         frozen |= bad
@@ -633,7 +835,6 @@ def position_controlled_step(states, u, gains, Wr, p, dt, phi_b, use_rk4, ok, Ua
     ref = np.zeros((4, 3))
     U = np.empty(4)
     Ua = np.empty(4)
-    work = np.empty((6, 12))
     floor = MIN_THRUST_FRACTION * p.g - p.g
     for i in range(states.shape[0]):
         if not ok[i]:
@@ -651,4 +852,4 @@ def position_controlled_step(states, u, gains, Wr, p, dt, phi_b, use_rk4, ok, Ua
         Wr[i] = _rotor_map(U, p, Ua)
         for c in range(4):
             Ua_out[i, c] = Ua[c]
-        ok[i] = _advance(s, Ua, Wr[i], p, dt, use_rk4, work, trig)
+        ok[i] = _advance(s, Ua, Wr[i], p, dt, use_rk4, trig)
