@@ -207,28 +207,31 @@ def measure(state, key, k, std, out):
             out[..., MEASURED[j]] = state[..., MEASURED[j]] + sigma * gaussian(key, counter)
 
 
-def wind(t, k, key, w, turb, dt):
+def wind(t, k, key, w, turb, dt, turbulent=True):
     """Wind velocity ``(wx, wy, wz)`` (m/s) at step ``k`` (time ``t``) of one member.
 
     ``w (..., 10)``: constant wind (3), 1-cos gust amplitude (3), gust start and
     duration (s), turbulence standard deviation (m/s) and time constant (s).
     ``turb (..., 3)``: the turbulence velocity, a first-order Gauss-Markov process
     (the Dryden spectrum's first-order form) advanced here by its exact discrete
-    form; at ``k = 0`` it is drawn from its stationary distribution.
+    form; at ``k = 0`` it is drawn from its stationary distribution. ``turbulent``
+    False (allowed where every standard deviation is 0) skips its update: ``turb``
+    stays exactly 0, as the update would leave it.
     """
     phase = np.minimum(1.0, np.maximum(0.0, (t - w[..., 6]) / w[..., 7]))
     bump = 0.5 * (1.0 - np.cos(2.0 * np.pi * phase))  # 0 outside the gust
-    sigma = w[..., 8]
-    a = np.exp(-dt / w[..., 9])
-    if k == 0:
-        keep = 0.0 * a
-        gain = sigma
-    else:
-        keep = a
-        gain = sigma * np.sqrt(1.0 - a * a)
-    for i in range(3):
-        counter = key * np.uint64(0) + np.uint64(k * COUNTERS_PER_STEP + 8 + i)
-        turb[..., i] = keep * turb[..., i] + gain * gaussian(key, counter)
+    if turbulent:
+        sigma = w[..., 8]
+        a = np.exp(-dt / w[..., 9])
+        if k == 0:
+            keep = 0.0 * a
+            gain = sigma
+        else:
+            keep = a
+            gain = sigma * np.sqrt(1.0 - a * a)
+        for i in range(3):
+            counter = key * np.uint64(0) + np.uint64(k * COUNTERS_PER_STEP + 8 + i)
+            turb[..., i] = keep * turb[..., i] + gain * gaussian(key, counter)
     return (w[..., 0] + w[..., 3] * bump + turb[..., 0],
             w[..., 1] + w[..., 4] * bump + turb[..., 1],
             w[..., 2] + w[..., 5] * bump + turb[..., 2])

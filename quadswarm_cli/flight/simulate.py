@@ -207,27 +207,30 @@ def _plant_vehicle(r):
 
 
 @_jit
-def _sample(k, n_steps, s, Ua, table, g, record, y, u, b, stats, ybuf, acc, j):
-    """Record sample ``k`` of vehicle ``b`` (state ``s``, applied inputs ``Ua``, signal
-    set ``g``) and add it to its flight's sums ``acc[j] = (sum |e|, sum e^2, sum |U|)``
-    and channel samples ``ybuf[j]`` (left Riemann sums: the last sample only in e^2).
-    Indices, not views: a view costs two reference-count updates."""
+def _add_channel(k, n_steps, c, yc, uc, table, g, ybuf, acc, j):
+    ybuf[j, k, c] = yc
+    e = yc - table[g, k, c, 0]
+    acc[j, 1, c] += e * e
+    if k < n_steps:  # left Riemann sums
+        acc[j, 0, c] += abs(e)
+        acc[j, 2, c] += abs(uc)
+
+
+@_jit
+def _sample(k, n_steps, yk, ua, table, g, record, y, u, b, stats, ybuf, acc, j):
+    """Record sample ``k`` of vehicle ``b`` (channels ``yk = (z, phi, theta, psi)``,
+    applied inputs ``ua``, signal set ``g``) and add it to its flight's sums
+    ``acc[j] = (sum |e|, sum e^2, sum |U|)`` and channel samples ``ybuf[j]`` (left
+    Riemann sums: the last sample only in e^2). Indices, not views: a view costs two
+    reference-count updates."""
     if record:
-        y[b, k, 0] = s[5]
-        y[b, k, 1] = s[0]
-        y[b, k, 2] = s[1]
-        y[b, k, 3] = s[2]
-        for c in range(4):
-            u[b, k, c] = Ua[c]
+        y[b, k, 0], y[b, k, 1], y[b, k, 2], y[b, k, 3] = yk
+        u[b, k, 0], u[b, k, 1], u[b, k, 2], u[b, k, 3] = ua[0], ua[1], ua[2], ua[3]
     if stats:
-        for c in range(4):
-            yc = s[5] if c == 0 else s[c - 1]
-            ybuf[j, k, c] = yc
-            e = yc - table[g, k, c, 0]
-            acc[j, 1, c] += e * e
-            if k < n_steps:
-                acc[j, 0, c] += abs(e)
-                acc[j, 2, c] += abs(Ua[c])
+        _add_channel(k, n_steps, 0, yk[0], ua[0], table, g, ybuf, acc, j)
+        _add_channel(k, n_steps, 1, yk[1], ua[1], table, g, ybuf, acc, j)
+        _add_channel(k, n_steps, 2, yk[2], ua[2], table, g, ybuf, acc, j)
+        _add_channel(k, n_steps, 3, yk[3], ua[3], table, g, ybuf, acc, j)
 
 
 def _fly_one(b, gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record, y, u, div_step,
@@ -249,6 +252,7 @@ def _fly_one(b, gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record,
         pv = _plant_vehicle(plant[b])
         decay, kf_ratio, km_ratio, cdm = ext[b, 0], ext[b, 1], ext[b, 2], ext[b, 3]
         wpar = ext[b, 4:14]
+        turbulent = wpar[8] > 0.0  # else the turbulence stays 0: skip its deviates
         lag = decay > 0.0
         noisy = std.max() > 0.0
         key = keys[b]
@@ -287,13 +291,14 @@ def _fly_one(b, gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record,
                     Wr_p = Wr
             if lag:
                 Wr_p = _rotor_lag(Ucmd, p, om, decay, pv.Kf, pv.Km, Ua)
-        _sample(k, n_steps, s, Ua, table, group[b], record, y, u, b, stats, ybuf, acc, 0)
+        _sample(k, n_steps, (s[5], s[0], s[1], s[2]), Ua, table, group[b], record, y, u, b,
+                stats, ybuf, acc, 0)
         if frozen or k == n_steps:
             continue
         if plant is None:
             ok = _advance(s, Ua, Wr, p, dt, use_rk4, trig)
         elif cdm > 0.0:
-            wx, wy, wz = _wind(k * dt, k, key, wpar, turb, dt)
+            wx, wy, wz = _wind(k * dt, k, key, wpar, turb, dt, turbulent)
             ok = _advance(s, Ua, Wr_p, pv, dt, use_rk4, trig, (cdm, wx, wy, wz))
         else:
             ok = _advance(s, Ua, Wr_p, pv, dt, use_rk4, trig)
@@ -312,12 +317,12 @@ _fly_one_call = numba.njit(cache=True, error_model="numpy")(_fly_one)
 #: Vehicles the ideal-plant kernel advances together.
 LANES = 8
 # Rows of a lane block's array ``W (_ROWS * LANES,)``: ``W[r * LANES + j]`` is row ``r``
-# of vehicle (lane) ``j``: its state, its state after the step, the commanded and the
-# applied inputs, ``Wr`` and the base sin/cos of the step. Rows at constant offsets of
-# one flat array cannot overlap and the maths keeps the state in registers (tuples),
-# so LLVM vectorises the loops over the lanes.
-_S, _NEW, _UC, _UA, _WR, _TR = 0, 12, 24, 28, 32, 33
-_ROWS = 39
+# of vehicle (lane) ``j``: its state, the commanded and the applied inputs, ``Wr`` and
+# the base sin/cos of the step. Rows at constant offsets of one flat array cannot
+# overlap and the maths keeps the state in registers (tuples), so LLVM vectorises the
+# loops over the lanes.
+_S, _UC, _UA, _WR, _TR = 0, 12, 16, 20, 21
+_ROWS = 27
 
 
 @_jit
@@ -380,32 +385,36 @@ def _lane_set_inputs(W, r, j, u):
 
 
 @numba.njit(cache=True, error_model="numpy")  # not inlined: inlined it does not vectorise
-def _lane_steps(W, n, p, dt, use_rk4, step, bad):
-    """Lanes ``0 .. n-1`` of ``W``: the rotor map of the commanded inputs (rows ``_UC``)
-    into the applied inputs and ``Wr``, then, if ``step``, the integration over ``dt``
-    (inputs held) into rows ``_NEW``; ``bad[j]``: lane ``j``'s step diverged or met an
-    RK stage increment past ``SHIFT_MAX`` (the caller takes it again with
-    :func:`_advance`). Branch-free over the lanes: the loops vectorise (``n`` must not
-    be a compile-time constant, or LLVM unrolls them instead)."""
+def _lane_rotors(W, n, p):
+    """The rotor map of lanes ``0 .. n-1``: the commanded inputs (rows ``_UC``) to the
+    applied inputs (rows ``_UA``) and ``Wr``. The loop vectorises (``n`` must not be a
+    compile-time constant, or LLVM unrolls it instead)."""
     L = LANES
     for j in range(n):
         ua, Wr = _rotor_outputs(_lane_inputs(W, _UC, j), p)
         _lane_set_inputs(W, _UA, j, ua)
         W[_WR * L + j] = Wr
-    if not step:
-        return
-    if use_rk4:
-        for j in range(n):
-            x = _rk4_series(_lane_state(W, _S, j), _lane_inputs(W, _UA, j), W[_WR * L + j], p,
-                            dt, _lane_trig(W, j), None)
-            _lane_set_state(W, _NEW, j, x)
-            bad[j] = _is_diverged(x)
-    else:
-        for j in range(n):
-            x = _euler(_lane_state(W, _S, j), _lane_inputs(W, _UA, j), W[_WR * L + j], p, dt,
-                       _lane_trig(W, j), None)
-            _lane_set_state(W, _NEW, j, x)
-            bad[j] = _is_diverged(x)
+
+
+@numba.njit(cache=True, error_model="numpy")  # not inlined: inlined it does not vectorise
+def _lane_steps(W, n, p, dt, use_rk4, frozen, bad):
+    """Integrate lanes ``0 .. n-1`` of ``W`` over ``dt``, inputs held. ``bad[j]``: lane
+    ``j``'s step diverged or met an RK stage increment past ``SHIFT_MAX``; such a lane,
+    and a frozen one, keeps its state (the caller takes a bad lane's step again with
+    :func:`_advance`). Branch-free over the lanes: the loop vectorises (as
+    :func:`_lane_rotors`)."""
+    L = LANES
+    for j in range(n):
+        x0 = _lane_state(W, _S, j)
+        if use_rk4:
+            x = _rk4_series(x0, _lane_inputs(W, _UA, j), W[_WR * L + j], p, dt,
+                            _lane_trig(W, j), None)
+        else:
+            x = _euler(x0, _lane_inputs(W, _UA, j), W[_WR * L + j], p, dt, _lane_trig(W, j),
+                       None)
+        b = _is_diverged(x)
+        bad[j] = b
+        _lane_set_state(W, _S, j, x0 if b | frozen[j] else x)
 
 
 def _fly_lanes(b0, gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, record, y, u,
@@ -416,7 +425,7 @@ def _fly_lanes(b0, gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, reco
     written). Bit-identical to the one-vehicle loop :func:`_fly_one`."""
     B = gains.shape[0]
     L = LANES
-    n = min(L, B)  # lanes flown (not a compile-time constant: see _lane_steps)
+    n = min(L, B)  # lanes flown (not a compile-time constant: see _lane_rotors)
     n_live = min(n, B - b0)
     W = np.zeros(_ROWS * L)
     bad = np.zeros(L, dtype=np.bool_)
@@ -456,21 +465,22 @@ def _fly_lanes(b0, gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, reco
             W[(_TR + 3) * L + j], W[(_TR + 4) * L + j], W[(_TR + 5) * L + j] = trig[3:]
             for c in range(4):
                 W[(_UC + c) * L + j] = U[c]
-        _lane_steps(W, n, p, dt, use_rk4, k < n_steps, bad)
-        for j in range(n):
+        _lane_rotors(W, n, p)
+        for j in range(n_live):
             if frozen[j]:
+                _lane_set_inputs(W, _UA, j, (0.0, 0.0, 0.0, 0.0))
+            yk = (W[(_S + 5) * L + j], W[_S * L + j], W[(_S + 1) * L + j], W[(_S + 2) * L + j])
+            _sample(k, n_steps, yk, _lane_inputs(W, _UA, j), table, group[vb[j]], record, y,
+                    u, vb[j], stats, ybuf, acc, j)
+        if k == n_steps:
+            break
+        _lane_steps(W, n, p, dt, use_rk4, frozen, bad)
+        for j in range(n):
+            if bad[j] and not frozen[j]:  # again, as the one-vehicle loop takes it
+                for i in range(12):
+                    sv[i] = W[(_S + i) * L + j]
                 for c in range(4):
-                    W[(_UA + c) * L + j] = 0.0
-            for i in range(12):
-                sv[i] = W[(_S + i) * L + j]
-            for c in range(4):
-                Ua[c] = W[(_UA + c) * L + j]
-            if j < n_live:
-                _sample(k, n_steps, sv, Ua, table, group[vb[j]], record, y, u, vb[j], stats,
-                        ybuf, acc, j)
-            if frozen[j] or k == n_steps:
-                continue
-            if bad[j]:  # again, as the one-vehicle loop takes it
+                    Ua[c] = W[(_UA + c) * L + j]
                 if _advance(sv, Ua, W[_WR * L + j], p, dt, use_rk4, _lane_trig(W, j)):
                     for i in range(12):
                         W[(_S + i) * L + j] = sv[i]
@@ -478,9 +488,6 @@ def _fly_lanes(b0, gains, table, group, x0, p, dt, n_steps, use_rk4, phi_b, reco
                     frozen[j] = True
                     if j < n_live:
                         div_step[vb[j]] = k + 1
-            else:
-                for i in range(12):
-                    W[(_S + i) * L + j] = W[(_NEW + i) * L + j]
     if stats:
         for j in range(n_live):
             b = vb[j]
