@@ -8,7 +8,7 @@ import pytest
 from quadswarm_cli.flight import model
 from quadswarm_cli.flight.params import make_vehicle
 from quadswarm_cli.flight.signals import SignalSpec, reference, reference_table
-from quadswarm_cli.flight.simulate import fly
+from quadswarm_cli.flight.simulate import fly, fly_stats
 
 P = make_vehicle()
 
@@ -168,6 +168,37 @@ def test_batched_equals_one_at_a_time(thesis_gains):
     for b in range(3):
         one = fly(gains[b:b + 1], table, [[0, 1, 0][b]], P)
         np.testing.assert_array_equal(one.y[:, 0], batch.y[:, b])
+
+
+def test_lane_blocks_equal_one_vehicle_at_a_time(thesis_gains):
+    # the kernel flies blocks of LANES vehicles: a partial last block, a vehicle whose RK
+    # stage increments pass SHIFT_MAX (its step is taken again the one-vehicle way) and
+    # one that diverges give, to the bit, what each vehicle alone gives (a block of one)
+    from quadswarm_cli.flight.simulate import LANES, SHIFT_MAX
+
+    B = 2 * LANES + 3
+    gains = thesis_gains[None] * np.linspace(0.5, 1.5, B)[:, None]
+    x0 = np.zeros((B, 12))
+    x0[3, 8] = 3.0 * SHIFT_MAX / 1e-3  # psi' past SHIFT_MAX / (dt / 2): libm stages
+    x0[LANES + 1, 0], x0[LANES + 1, 6] = 1.5, 20.0  # flips
+    table = np.concatenate([_table("coupled", 0.3), _table("decoupled", 0.3)])
+    group = np.arange(B) % 2
+    batch = fly(gains, table, group, P, x0=x0)
+    assert batch.diverged[LANES + 1] and batch.diverged.sum() == 1
+    assert abs(batch.y[0, 3, 3] - batch.y[1, 3, 3]) > 2.0 * SHIFT_MAX  # psi moved fast
+    ref = fly(gains[3:4], table, group[3:4], P, x0=x0[3:4], engine="numpy")
+    np.testing.assert_allclose(batch.y[:, 3], ref.y[:, 0], rtol=0, atol=1e-9)
+    stats, _ = fly_stats(gains, table, group, P, x0=x0, steady_rate=0.01, steady_hold=0.1,
+                         rise_fraction=0.632)
+    for b in (0, 3, LANES - 1, LANES + 1, B - 1):
+        one = fly(gains[b:b + 1], table, group[b:b + 1], P, x0=x0[b:b + 1])
+        np.testing.assert_array_equal(one.y[:, 0], batch.y[:, b])
+        np.testing.assert_array_equal(one.u[:, 0], batch.u[:, b])
+        assert one.diverged_step[0] == batch.diverged_step[b]
+        s1, _ = fly_stats(gains[b:b + 1], table, group[b:b + 1], P, x0=x0[b:b + 1],
+                          steady_rate=0.01, steady_hold=0.1, rise_fraction=0.632)
+        for name in ("abs_error", "sq_error", "abs_input", "y_ss", "k_ss", "k_rise"):
+            np.testing.assert_array_equal(getattr(s1, name)[0], getattr(stats, name)[b])
 
 
 def test_divergence_is_flagged_and_held_finite(thesis_gains):

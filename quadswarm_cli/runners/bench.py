@@ -75,7 +75,7 @@ def bench_flight(batch: int = 240, dt: float = 1e-3, t_f: float = 2.0, repeats: 
         "numpy_simulated_seconds_per_call": numpy_t_f,
         "numba_call_seconds": times,
         "numpy_call_seconds": times_np,
-        "target_quad_seconds_per_second": 8000,
+        "target_quad_seconds_per_second": 20000,  # issue 12
         "machine": machine(),
     }
 
