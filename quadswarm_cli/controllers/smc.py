@@ -16,7 +16,7 @@ from pydantic import Field
 from quadswarm_cli.config.common import Strict
 from quadswarm_cli.controllers.base import Controller
 from quadswarm_cli.controllers.inversion import invert
-from quadswarm_cli.flight.model import angle_trig
+from quadswarm_cli.flight.model import angle_trig, trig_of
 from quadswarm_cli.tuning.defaults import GAIN_LOWER, GAIN_UPPER
 from quadswarm_cli.tuning.thesis import FINAL_GAINS
 
@@ -89,6 +89,6 @@ def settings_of(cfg: SMCSettings) -> np.ndarray:
 SMC = Controller(
     name="smc", param_names=NAMES, units=UNITS, lower=GAIN_LOWER, upper=GAIN_UPPER,
     defaults=FINAL_GAINS, state_size=0, Settings=SMCSettings, settings_of=settings_of,
-    control=control, uses={"angle_trig": angle_trig, "switching": switching, "invert": invert,
-                           "smc_inputs": smc_inputs},
+    control=control, uses={"trig_of": trig_of, "angle_trig": angle_trig, "switching": switching,
+                           "invert": invert, "smc_inputs": smc_inputs},
     summary="sliding-mode control (2.6), the thesis's law")
