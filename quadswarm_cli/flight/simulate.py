@@ -240,11 +240,10 @@ def _sample(k, n_steps, yk, ua, table, g, record, y, u, b, stats, ybuf, acc, j):
 
 
 def _fly_one(b, gains, table, group, x0, p, dt, n_steps, use_rk4, cset, mem, record, y, u,
-             div_step, stats, rate_dt, hold, rise_fraction, f_stats, i_stats, plant=None, ext=None,
-             keys=None, std=None, n_ctrl=1, n_delay=0):
-    """Vehicle ``b`` of :func:`_fly_kernel` with its real plant (the kernel flies the
-    ideal plant in lanes, :func:`_fly_lanes`, bit-identical to this loop with
-    ``plant=None``); ``_control`` is the controller's compiled function
+             div_step, stats, rate_dt, hold, rise_fraction, f_stats, i_stats, plant, ext, keys,
+             std, n_ctrl, n_delay):
+    """Vehicle ``b`` of :func:`_fly_kernel` with its real plant (the ideal plant flies in
+    lanes, :func:`_fly_lanes`); ``_control`` is the controller's compiled function
     (:func:`_kernels`), ``cset`` its settings, ``mem[b]`` its state."""
     s = x0[b].copy()
     mb = mem[b]
@@ -256,30 +255,26 @@ def _fly_one(b, gains, table, group, x0, p, dt, n_steps, use_rk4, cset, mem, rec
     Wr = 0.0  # hover: all rotors equal
     frozen = False
     div_step[b] = -1
-    if plant is not None:  # the plant of docs/model.md section "Plant realism"
-        pv = _plant_vehicle(plant[b])
-        decay, kf_ratio, km_ratio, cdm = ext[b, 0], ext[b, 1], ext[b, 2], ext[b, 3]
-        wpar = ext[b, 4:14]
-        turbulent = wpar[8] > 0.0  # else the turbulence stays 0: skip its deviates
-        lag = decay > 0.0
-        noisy = std.max() > 0.0
-        key = keys[b]
-        om = np.full(4, math.sqrt(pv.m * pv.g / (4.0 * pv.Kf)))
-        buf = np.zeros((n_delay + 1, 4))
-        buf[:, 0] = p.m * p.g  # before the first command arrives: nominal hover
-        Ucmd = np.empty(4)
-        sm = np.empty(12)
-        turb = np.zeros(3)
-        Wr_p = 0.0
+    # the plant of docs/model.md section "Plant realism"
+    pv = _plant_vehicle(plant[b])
+    decay, kf_ratio, km_ratio, cdm = ext[b, 0], ext[b, 1], ext[b, 2], ext[b, 3]
+    wpar = ext[b, 4:14]
+    turbulent = wpar[8] > 0.0  # else the turbulence stays 0: skip its deviates
+    lag = decay > 0.0
+    noisy = std.max() > 0.0
+    key = keys[b]
+    om = np.full(4, math.sqrt(pv.m * pv.g / (4.0 * pv.Kf)))
+    buf = np.zeros((n_delay + 1, 4))
+    buf[:, 0] = p.m * p.g  # before the first command arrives: nominal hover
+    Ucmd = np.empty(4)
+    sm = np.empty(12)
+    turb = np.zeros(3)
+    Wr_p = 0.0
     trig = _angle_trig(s)
     for k in range(n_steps + 1):
         if frozen:
             for c in range(4):
                 Ua[c] = 0.0
-        elif plant is None:
-            trig = _angle_trig(s)  # one sin/cos per angle for the control and stage 1
-            _control(s, ref[k], gains[b], Wr, cset, p, dt, mb, U, trig)
-            Wr = _rotor_map(U, p, Ua)
         else:
             trig = _angle_trig(s)
             if k % n_ctrl == 0:
@@ -304,9 +299,7 @@ def _fly_one(b, gains, table, group, x0, p, dt, n_steps, use_rk4, cset, mem, rec
                 stats, ybuf, acc, 0)
         if frozen or k == n_steps:
             continue
-        if plant is None:
-            ok = _advance(s, Ua, Wr, p, dt, use_rk4, trig)
-        elif cdm > 0.0:
+        if cdm > 0.0:
             wx, wy, wz = _wind(k * dt, k, key, wpar, turb, dt, turbulent)
             ok = _advance(s, Ua, Wr_p, pv, dt, use_rk4, trig, (cdm, wx, wy, wz))
         else:
