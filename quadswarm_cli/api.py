@@ -23,7 +23,7 @@ from quadswarm_cli.results import open_result as _open_result
 from quadswarm_cli.runners.flight_test import simulate as _simulate
 from quadswarm_cli.runners.swarm import ProgressCallback
 from quadswarm_cli.runners.swarm import swarm as _swarm
-from quadswarm_cli.runners.tune import StepCallback
+from quadswarm_cli.runners.tune import CHECKPOINT_EVERY_S, StepCallback
 from quadswarm_cli.runners.tune import tune as _tune
 
 __all__ = ["evaluate", "load_config", "open_result", "simulate", "swarm", "tune"]
@@ -61,16 +61,19 @@ def simulate(config: Any) -> SimulateResult:
 
 
 def tune(config: Any, *, checkpoint: str | Path | None = None, resume: bool = False,
-         fresh: bool = False, progress: StepCallback | None = None) -> TuneResult:
+         fresh: bool = False, progress: StepCallback | None = None,
+         checkpoint_every: float = CHECKPOINT_EVERY_S) -> TuneResult:
     """Tune the gains of a ``kind: tune`` config, in memory.
 
-    ``checkpoint=PATH`` rewrites PATH atomically after every step (the CLI's
-    ``<out>.partial``); ``resume=True`` continues from it; ``fresh=True``
-    starts again over it. ``progress(k, kf, best, evaluations, seconds)`` is
-    called after every step.
+    ``checkpoint=PATH`` rewrites PATH atomically as the run goes (the CLI's
+    ``<out>.partial``): after the first and the last step, at most every
+    ``checkpoint_every`` seconds in between (0: after every step), and on an
+    interrupt; ``resume=True`` continues from it; ``fresh=True`` starts again
+    over it. ``progress(k, kf, best, evaluations, seconds)`` is called after
+    every step.
     """
     return _tune(_config(config, "tune"), checkpoint=checkpoint, resume=resume, fresh=fresh,
-                 progress=progress)
+                 progress=progress, checkpoint_every=checkpoint_every)
 
 
 def swarm(config: Any, *, progress: ProgressCallback | None = None) -> SwarmResult:

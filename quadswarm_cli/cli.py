@@ -204,6 +204,10 @@ def tune(
         "--resume", help="Continue the run checkpointed in <out>.partial.")] = False,
     fresh: Annotated[bool, typer.Option(
         "--fresh", help="Discard an existing <out>.partial and start again.")] = False,
+    checkpoint_every: Annotated[float, typer.Option(
+        "--checkpoint-every", metavar="SECONDS", min=0.0, max=86400.0,
+        help="Rewrite <out>.partial at most this often (also after the first and last "
+             "step, and on Ctrl-C); 0: after every step.")] = 1.0,
     quiet: QuietOpt = False,
     json_: JsonOpt = False,
 ) -> None:
@@ -226,7 +230,7 @@ def tune(
     try:
         with output_guard(path), StepProgress(label, quiet) as progress:
             result = api.tune(cfg, checkpoint=partial_path(path), resume=resume, fresh=fresh,
-                              progress=progress.update)
+                              progress=progress.update, checkpoint_every=checkpoint_every)
             result.save(path)
     except KeyboardInterrupt:
         err_console.print(f"interrupted: the last finished step is in {path}.partial; "

@@ -63,7 +63,8 @@ def test_same_seed_same_file_and_layout(runner, tmp_path):
     assert not np.array_equal(a["history/positions"], c["history/positions"])
 
 
-def test_resume_after_an_interrupt_equals_the_uninterrupted_run(tmp_path):
+@pytest.mark.parametrize("every", [0.0, 1e9])  # written every step; only on the interrupt
+def test_resume_after_an_interrupt_equals_the_uninterrupted_run(tmp_path, every):
     cfg = load(_cfg(tmp_path))
     text = normalized_yaml(cfg)
     full = tmp_path / "full.h5"
@@ -76,7 +77,7 @@ def test_resume_after_an_interrupt_equals_the_uninterrupted_run(tmp_path):
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        run_tune(cfg, text, cut, on_step=stop_after_3)
+        run_tune(cfg, text, cut, on_step=stop_after_3, checkpoint_every=every)
     partial = tmp_path / "cut.h5.partial"
     assert partial.exists() and not cut.exists()
     with h5py.File(partial) as f:
@@ -84,6 +85,30 @@ def test_resume_after_an_interrupt_equals_the_uninterrupted_run(tmp_path):
     out = run_tune(cfg, text, cut, resume=True)
     assert out.sessions == 2 and not partial.exists()
     _assert_same(_contents(full), _contents(cut))
+
+
+def test_checkpoints_are_written_at_most_every_interval(tmp_path, monkeypatch):
+    """A long interval: the first and the last step only; 0: every step."""
+    from quadswarm_cli.cli import tune as tune_command
+    from quadswarm_cli.results import TuneResult
+    from quadswarm_cli.runners.tune import CHECKPOINT_EVERY_S
+
+    written = []
+    save = TuneResult.save
+    monkeypatch.setattr(TuneResult, "save", lambda self, path: (
+        written.append(self.history.generations), save(self, path))[1])
+    cfg = load(_cfg(tmp_path))
+    for every, rows in ((1e9, [1, 7]), (0.0, [1, 2, 3, 4, 5, 6, 7])):
+        written.clear()
+        from quadswarm_cli.api import tune
+
+        tune(cfg, checkpoint=tmp_path / f"{every}.partial", checkpoint_every=every)
+        assert written == rows
+    # the command's default is the library's
+    import inspect
+
+    default = inspect.signature(tune_command).parameters["checkpoint_every"].default
+    assert default == CHECKPOINT_EVERY_S
 
 
 @pytest.mark.slow
@@ -94,7 +119,9 @@ def test_resume_after_kill_9_equals_the_uninterrupted_run(tmp_path, optimizer, c
     text = (SMALL.replace("steps: 6", "steps: 40") + f"optimizer: {optimizer}\n"
             f"controller: {{kind: {controller}}}\n")
     cfg = _cfg(tmp_path, text)
-    exe = [sys.executable, "-m", "quadswarm_cli.cli", "tune", str(cfg), "-q"]
+    # a checkpoint after every step: the run is short, and is killed after the third
+    exe = [sys.executable, "-m", "quadswarm_cli.cli", "tune", str(cfg), "-q",
+           "--checkpoint-every", "0"]
     full = tmp_path / "full.h5"
     subprocess.run([*exe, "--out", str(full)], check=True)
     cut = tmp_path / "cut.h5"
@@ -105,11 +132,11 @@ def test_resume_after_kill_9_equals_the_uninterrupted_run(tmp_path, optimizer, c
         if partial.exists():
             try:
                 with h5py.File(partial) as f:
-                    if f["history/positions"].shape[0] >= 5:
+                    if f["history/positions"].shape[0] >= 3:
                         break
             except OSError:
                 pass  # caught between writes: the rename is atomic, try again
-        time.sleep(0.05)
+        time.sleep(0.01)  # the whole run takes well under a second once compiled
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     assert not cut.exists(), "the run finished before it could be killed"

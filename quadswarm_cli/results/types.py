@@ -20,6 +20,7 @@ the SMC's: :data:`~quadswarm_cli.flight.params.GAIN_NAMES`).
 
 from __future__ import annotations
 
+import functools
 import io
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -88,6 +89,16 @@ def responses_of(ev: Any, j: int = 0) -> dict[str, Response]:
             for test, (t, y, u, yd) in ev.responses.items()}
 
 
+@functools.lru_cache(maxsize=64)
+def _controller_kind(config_yaml: str) -> str:
+    """``controller.kind`` of a config's YAML (``smc`` without one). Cached: every
+    save asks for it, and parsing a tune config's YAML takes some 10 ms."""
+    import yaml
+
+    section = (yaml.safe_load(config_yaml) or {}).get("controller") or {}
+    return section.get("kind", "smc") if isinstance(section, dict) else "smc"
+
+
 @dataclass
 class Result:
     """What every result holds: the normalised config it ran (YAML), the quadswarm
@@ -115,8 +126,7 @@ class Result:
         written before controllers were pluggable)."""
         from quadswarm_cli.controllers import CONTROLLERS
 
-        section = self.config.get("controller") or {}
-        return CONTROLLERS[section.get("kind", "smc") if isinstance(section, dict) else "smc"]
+        return CONTROLLERS[_controller_kind(self.config_yaml)]
 
     @property
     def gain_names(self) -> tuple[str, ...]:

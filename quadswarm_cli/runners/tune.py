@@ -1,8 +1,10 @@
 """``kind: tune``: any optimizer of the registry over the gains of any controller of the
-registry, in memory, optionally checkpointed every generation."""
+registry, in memory, optionally checkpointed as it goes."""
 
 from __future__ import annotations
 
+import copy
+import math
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -30,6 +32,12 @@ from quadswarm_cli.tuning.optimizers import OPTIMIZERS, Optimizer, generations
 
 #: progress(k, kf, best_cost, evaluations, seconds this session)
 StepCallback = Callable[[int, int, float, int, float], None]
+
+#: Default seconds between two checkpoint writes. A checkpoint costs some 20 ms
+#: (HDF5 objects and an fsync); pso_30x100 has 101 generations of 45 ms, so one per
+#: generation was a third of its wall time. A run killed hard loses at most this
+#: much work plus one generation; an interrupt (Ctrl-C) loses nothing.
+CHECKPOINT_EVERY_S = 1.0
 
 
 class _Objective:
@@ -74,6 +82,7 @@ def tune(
     resume: bool = False,
     fresh: bool = False,
     progress: StepCallback | None = None,
+    checkpoint_every: float = CHECKPOINT_EVERY_S,
 ) -> TuneResult:
     """Run the tuning described by ``cfg`` and return its result (nothing is written
     unless ``checkpoint`` is given).
@@ -86,11 +95,17 @@ def tune(
     Parameters
     ----------
     checkpoint:
-        A file rewritten atomically after every generation with the whole state
-        (history, optimizer state, RNG state), from which ``resume=True``
-        continues. It is left in place when the run ends; ``TuneResult.save``
-        removes it once the result file is written. An existing checkpoint is an
-        error unless ``resume`` or ``fresh`` (start again over it) is given.
+        A file rewritten atomically with the whole state (history, optimizer
+        state, RNG state) after the first generation, then after a generation
+        whenever ``checkpoint_every`` seconds have passed since the last write,
+        after the last generation, and when the run is interrupted by an
+        exception (Ctrl-C included) between two generations. ``resume=True``
+        continues from it. It is left in place when the run ends;
+        ``TuneResult.save`` removes it once the result file is written. An
+        existing checkpoint is an error unless ``resume`` or ``fresh`` (start
+        again over it) is given.
+    checkpoint_every:
+        Seconds between two checkpoint writes; 0 writes after every generation.
     progress:
         Called after every generation as ``progress(k, K, best, evaluations,
         seconds)``, ``k = 0 .. K``.
@@ -142,19 +157,37 @@ def tune(
                          optimizer=cfg.optimizer, started=now_iso(), partial=True)
         elapsed_before = 0.0
 
-    for used in generations(opt, objective, budget, rec.evaluations):
-        rec.evaluations = used
-        row = _row(opt)
-        rec.history = row if rec.history is None else rec.history.append(row)
-        rec.checkpoint, rec.checkpoint_meta = opt.state()
-        rec.rng_state = rng.bit_generator.state
-        rec.simulations = objective.simulations
-        rec.elapsed_s = elapsed_before + time.perf_counter() - t0
-        if ckpt is not None:
-            rec.save(ckpt)
-        if progress:
-            progress(rec.history.generations - 1, last, rec.history.best_cost[-1],
-                     rec.evaluations, time.perf_counter() - t0)
+    if not checkpoint_every >= 0.0:
+        raise ValueError(f"checkpoint_every must be >= 0 s, got {checkpoint_every!r}")
+    unsaved = False  # rec holds a generation that is not in the checkpoint yet
+    saved_at = -math.inf
+    try:
+        for used in generations(opt, objective, budget, rec.evaluations):
+            row = _row(opt)
+            state, meta = opt.state()
+            # copies: the optimizer may change its arrays in place in the next ask/tell,
+            # and this generation's state may be written only then (on an interrupt)
+            state, meta = {n: np.array(a) for n, a in state.items()}, copy.deepcopy(meta)
+            # one assignment of the whole generation: an interrupt leaves rec at the
+            # previous generation or at this one, never between the two
+            rec.evaluations, rec.history, rec.checkpoint, rec.checkpoint_meta, rec.rng_state, \
+                rec.simulations, rec.elapsed_s = (
+                    used, row if rec.history is None else rec.history.append(row), state, meta,
+                    rng.bit_generator.state, objective.simulations,
+                    elapsed_before + time.perf_counter() - t0)
+            unsaved = True
+            k = rec.history.generations - 1
+            if ckpt is not None and (k == last or
+                                     time.perf_counter() - saved_at >= checkpoint_every):
+                rec.save(ckpt)
+                unsaved, saved_at = False, time.perf_counter()
+            if progress:
+                progress(k, last, rec.history.best_cost[-1], rec.evaluations,
+                         time.perf_counter() - t0)
+    except BaseException:
+        if ckpt is not None and unsaved:
+            rec.save(ckpt)  # the last finished generation, so that nothing is lost
+        raise
     return _finish(rec, opt.best()[0], setup, cost, elapsed_before + time.perf_counter() - t0,
                    ckpt, cfg.control.name == "smc")
 

@@ -23,7 +23,6 @@ import math
 from typing import Any, ClassVar
 
 import numpy as np
-from cmaes import CMA as _CMA
 from pydantic import Field
 
 from quadswarm_cli.config.common import Strict
@@ -45,6 +44,14 @@ class CMASettings(Strict):
                           description="initial step size, as a fraction of each bound's width")
 
 
+def _cmaes() -> type:
+    """The ``cmaes`` package's ``CMA`` class, imported on first use: it imports
+    ``scipy.stats``, which would add about 0.5 s to every command's start."""
+    from cmaes import CMA as cma_class
+
+    return cma_class
+
+
 class CMA(BestSoFar):
     """CMA-ES in the unit cube of the bounds."""
 
@@ -53,7 +60,7 @@ class CMA(BestSoFar):
     Settings: ClassVar[type[Strict]] = CMASettings
 
     def __init__(self, problem: Problem, settings: CMASettings, rng: np.random.Generator,
-                 es: _CMA):
+                 es: Any):
         self.problem, self.settings = problem, settings
         self.es = es
         self.es._rng = np.random.RandomState(rng.bit_generator)
@@ -73,7 +80,7 @@ class CMA(BestSoFar):
     @classmethod
     def create(cls, problem: Problem, settings: CMASettings, rng: np.random.Generator) -> CMA:
         d = problem.dim
-        es = _CMA(mean=np.full(d, 0.5), sigma=settings.sigma0,
+        es = _cmaes()(mean=np.full(d, 0.5), sigma=settings.sigma0,
                   bounds=np.column_stack([np.zeros(d), np.ones(d)]),
                   population_size=cls.sizes(settings, problem)[0])
         return cls(problem, settings, rng, es)
@@ -81,7 +88,8 @@ class CMA(BestSoFar):
     @classmethod
     def from_state(cls, problem: Problem, settings: CMASettings, rng: np.random.Generator,
                    arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> CMA:
-        es = _CMA.__new__(_CMA)
+        cma_class = _cmaes()
+        es = cma_class.__new__(cma_class)
         attrs: dict[str, Any] = {}
         for name, kind in meta["attributes"].items():
             if kind == "none":
