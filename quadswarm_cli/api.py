@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pydantic import BaseModel
 
@@ -21,10 +21,11 @@ from quadswarm_cli.errors import ConfigError
 from quadswarm_cli.results import EvaluateResult, Result, SimulateResult, SwarmResult, TuneResult
 from quadswarm_cli.results import open_result as _open_result
 from quadswarm_cli.runners.flight_test import simulate as _simulate
-from quadswarm_cli.runners.swarm import ProgressCallback
-from quadswarm_cli.runners.swarm import swarm as _swarm
 from quadswarm_cli.runners.tune import CHECKPOINT_EVERY_S, StepCallback
 from quadswarm_cli.runners.tune import tune as _tune
+
+if TYPE_CHECKING:  # the swarm runner is imported when a swarm runs: it brings scipy.spatial
+    from quadswarm_cli.runners.swarm import ProgressCallback
 
 __all__ = ["evaluate", "load_config", "open_result", "simulate", "swarm", "tune"]
 
@@ -78,6 +79,8 @@ def tune(config: Any, *, checkpoint: str | Path | None = None, resume: bool = Fa
 
 def swarm(config: Any, *, progress: ProgressCallback | None = None) -> SwarmResult:
     """Run a ``kind: swarm`` config: simulate, measure, check ``expect:``."""
+    from quadswarm_cli.runners.swarm import swarm as _swarm
+
     return _swarm(_config(config, "swarm"), progress)
 
 
