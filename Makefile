@@ -36,6 +36,7 @@ bench: install nbclean
 	$(BIN)/quadswarm bench robust
 	$(BIN)/quadswarm bench swarm
 	$(BIN)/quadswarm bench sweep
+	$(BIN)/quadswarm bench reproduce
 
 tune: install
 	$(BIN)/quadswarm tune configs/pso_30x100.yaml --fresh

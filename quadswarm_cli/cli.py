@@ -775,6 +775,25 @@ def bench_sweep_cmd(
     _show_bench(result, "bench sweep", out_dir, quiet)
 
 
+@bench_app.command("reproduce")
+@reports_errors
+def bench_reproduce(
+    out_dir: Annotated[Path, typer.Option(help="Where the JSON goes.")] = Path("results/bench"),
+    quiet: QuietOpt = False,
+) -> None:
+    """make reproduce's commands (the nine thesis runs, then tables) timed in fresh processes.
+
+    Example: quadswarm bench reproduce   (about a minute; results/ is not touched)
+    """
+    from quadswarm_cli.runners.reproduce import bench_reproduce as run
+
+    def done(command: str, seconds: float) -> None:
+        if not quiet:
+            err_console.print(f"quadswarm {command}: {seconds:.1f} s", highlight=False)
+
+    _show_bench(run(done), "bench reproduce", out_dir, quiet)
+
+
 def main() -> None:
     """Entry point of the ``quadswarm`` script and of ``python -m quadswarm_cli``."""
     app(prog_name="quadswarm")

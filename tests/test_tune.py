@@ -286,3 +286,20 @@ def test_every_optimizer_tunes_pso_quick_to_a_settled_winner(runner, tmp_path, o
     assert list(doc["best_gains"]) == ["k_z", "k_phi", "k_theta", "k_psi",
                                        "c_z", "c_phi", "c_theta", "c_psi"]
     assert doc["best_cost"]["total"] < 8.0
+
+
+def test_bench_reproduce_times_the_makefiles_nine_runs():
+    """`quadswarm bench reproduce` runs what `make reproduce` runs: the Makefile's
+    configs/pso_*x*.yaml, one for each (particles, steps, setup) of Tables 3.1-3.3."""
+    from quadswarm_cli.runners.reproduce import thesis_configs
+
+    root = Path(__file__).resolve().parent.parent
+    configs = thesis_configs()
+    assert [p.name for p in configs] == sorted(p.name for p in root.glob("configs/pso_*x*.yaml"))
+    setups = set()
+    for path in configs:
+        cfg = load(path)
+        setups.add((cfg.pso.particles, cfg.pso.steps, cfg.signals.mode, cfg.cost.kind))
+    assert setups == {(n, kf, mode, kind) for n, kf in ((10, 100), (100, 10), (30, 100))
+                      for mode, kind in (("coupled", "full"), ("decoupled", "full"),
+                                         ("coupled", "mse"))}
