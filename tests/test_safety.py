@@ -105,6 +105,29 @@ def test_stuck_agent_detector_fires_on_a_lonely_rest_far_from_the_nodes():
     assert (short == -1).all()  # rested for 10 s only
 
 
+@pytest.mark.parametrize(("n", "m"), [(1, 1), (2, 3), (4, 4), (17, 5), (64, 64)])
+def test_many_frames_at_once_equal_a_kd_tree_per_frame(monkeypatch, n, m):
+    """Small swarms take the all-pairs path over blocks of frames: the same bits as the
+    k-d tree per frame, dead agents and inactive nodes included; blocks cut mid-run."""
+    rng = np.random.default_rng(n)
+    T = 700
+    pos = rng.normal(size=(T, n, 3)) * 3
+    alive = rng.random((T, n)) > 0.2
+    nodes, mask = rng.normal(size=(T, m, 3)), rng.random((T, m)) > 0.3
+
+    def measured():
+        return (safety.neighbour_distance(pos, alive),
+                safety.ellipsoid_clearance(pos, alive, 0.12, 0.3),
+                safety.agent_node_distance(pos, nodes, mask))
+
+    monkeypatch.setattr(safety, "BLOCK_ELEMENTS", 1000)
+    fast = measured()
+    monkeypatch.setattr(safety, "ALL_PAIRS_MAX", 0)
+    for got, want in zip(fast, measured(), strict=True):
+        np.testing.assert_array_equal(got, want)
+    assert np.isinf(fast[0][~alive]).all() and (n < 2 or np.isfinite(fast[0]).any())
+
+
 def test_a_settled_formation_is_safe_connected_and_nobody_is_stuck(tmp_path):
     r = qs.swarm(qs.load_config("formation"))
     m = r.metrics
