@@ -17,10 +17,15 @@ from quadswarm_cli.multiagent.apf import APFGains, gradient, lemma_gains, single
 from quadswarm_cli.multiagent.comm import (
     BERNOULLI,
     GILBERT_ELLIOTT,
+    INITIAL,
+    LOSS,
+    TRANSITION,
     CommModel,
     LinkState,
+    draw_key,
     gradient_views,
     gradient_views_reference,
+    link_uniforms,
 )
 from quadswarm_cli.multiagent.simulate import NodePlan, SwarmSetup, simulate_swarm
 from quadswarm_cli.runners.swarm import swarm_setup_of
@@ -245,6 +250,37 @@ def test_gilbert_elliott_long_run_loss_is_the_stationary_value():
     for k in range(200):
         bern.exchange(k, x, alive, None)
     assert abs(1.0 - bern.delivered / bern.sent - 0.188) < 0.005
+
+
+@pytest.mark.parametrize("n", [30, 400])  # the serial and the parallel kernel
+def test_link_draws_are_the_documented_hash(n):
+    """Deliveries and Gilbert-Elliott states follow link_uniforms (the numpy definition
+    of the counter-based draws) exactly: a packet j -> i is lost iff its loss uniform
+    is below the loss probability of the link's state, and the state steps on by its
+    transition uniform; out-of-range links send nothing but their state steps on."""
+    rng = np.random.default_rng(6)
+    x = np.c_[rng.uniform(-10, 10, (n, 2)), np.zeros(n)]
+    alive = rng.random(n) > 0.1
+    m = CommModel(model=GILBERT_ELLIOTT, p_good_bad=0.3, p_bad_good=0.4, loss_good=0.1,
+                  loss_bad=0.8, seed=17)
+    links = LinkState(m, x, 10)
+    bad = link_uniforms(draw_key(17, 0, INITIAL), n) < m.bad_fraction
+    assert np.array_equal(links.bad, bad) and 0 < bad.mean() < 1
+    pair = alive[:, None] & alive[None, :] & ~np.eye(n, dtype=bool)
+    in_range = np.sum((x[:, None] - x[None]) ** 2, axis=-1) <= 8.0**2
+    for k in range(3):
+        links.exchange(k, x, alive, 8.0)
+        u = link_uniforms(draw_key(17, k, LOSS), n)
+        v = link_uniforms(draw_key(17, k, TRANSITION), n)
+        delivered = pair & in_range & (u >= np.where(bad, m.loss_bad, m.loss_good))
+        assert np.array_equal(links.heard_at == k, delivered)
+        bad = np.where(pair, np.where(bad, v >= m.p_bad_good, v < m.p_good_bad), bad)
+        assert np.array_equal(links.bad, bad)
+    # the draws are uniform: a Bernoulli run's loss fraction (4 sigma = 0.001)
+    bern = LinkState(CommModel(rate=0.3, seed=5), x, 10)
+    for k in range(10):
+        bern.exchange(k, x, alive, None)
+    assert abs(1 - bern.delivered / bern.sent - 0.3) < 0.001 + 4 * 0.46 / math.sqrt(bern.sent)
 
 
 def test_record_gradient_kernel_equals_the_reference():

@@ -279,6 +279,40 @@ def test_numba_gradient_equals_reference_for_all_options():
     print(f"max |numba - numpy| over all options: {worst:.2e}")
 
 
+def test_vectorised_exp_is_within_one_ulp_of_numpy():
+    """The kernels' own exp (apf._exp_nb) on its whole range [-700, 0]: a dense grid,
+    the range ends, and the reduction's half-way points n ln2 / 2, where the rounding
+    of n changes."""
+    t = np.concatenate([-np.linspace(0.0, 700.0, 400_001), [0.0, -700.0, -1e-300],
+                        -0.5 * math.log(2.0) * np.arange(1, 2000)])
+    got = apf.exp_vectorised(t)
+    ref = np.exp(t)
+    assert np.max(np.abs(got - ref) / (ref * np.finfo(float).eps)) <= 1.0
+    assert apf.exp_vectorised(np.array([0.0]))[0] == 1.0
+
+
+def test_dense_gradient_bits_do_not_depend_on_the_thread_count():
+    """The all-pairs kernel sums into a fixed number of accumulators (apf.DENSE_CHUNKS),
+    so a run gives the same bits on 1 or more threads."""
+    import numba
+
+    rng = np.random.default_rng(2)
+    n = 400  # above the serial kernel's size
+    g = lemma_gains(n, 4, 2.0, ka=1.0, cm=1.0, cs=10.0, dl=0.001, ds=0.001)
+    x = np.c_[rng.uniform(-30, 30, (n, 2)), rng.uniform(-1, 1, n)]
+    nodes = rng.uniform(-5, 5, (4, 3))
+    before = numba.get_num_threads()
+    runs = []
+    try:
+        for threads in range(1, numba.config.NUMBA_NUM_THREADS + 1):
+            numba.set_num_threads(threads)
+            runs.append(gradient(x, nodes, g, method="dense"))
+    finally:
+        numba.set_num_threads(before)
+    assert all(np.array_equal(r, runs[0]) for r in runs)
+    np.testing.assert_allclose(runs[0], gradient_reference(x, nodes, g), rtol=0, atol=1e-9)
+
+
 def test_kdtree_path_equals_all_pairs_path():
     rng = np.random.default_rng(5)
     n = apf.PAIRS_MIN_AGENTS + 200  # "auto" takes the cKDTree path here

@@ -34,9 +34,11 @@ given by the caller, defaulting to ``ks = 0, a = 1`` (pure conical attraction
 Two engines compute the gradient: :func:`gradient_reference` (plain numpy,
 vectorised, O(N^2) memory; the definition) and :func:`gradient` (numba, the one
 simulations use). :func:`gradient` either loops over all pairs in parallel
-(O(N^2) time, O(N) memory) or, with a communication radius and many agents,
-takes the neighbour pairs from :class:`scipy.spatial.cKDTree` and accumulates
-pair forces (O(N) for a sparse swarm). Tests hold all paths equal.
+(O(N^2) time, O(N) memory: each pair once, agent ``i``'s partners ``j > i`` in
+one vectorised pass, with an exp of its own that vectorises, the partners'
+shares into structure-of-arrays accumulators) or, with a communication radius
+and many agents, takes the neighbour pairs from :class:`scipy.spatial.cKDTree`
+and accumulates pair forces (O(N) for a sparse swarm). Tests hold all paths equal.
 """
 
 from __future__ import annotations
@@ -45,11 +47,13 @@ import math
 import os
 import types
 from dataclasses import dataclass, fields
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numba
 import numpy as np
+from llvmlite import ir as llvm_ir
 from numba import njit, prange
+from numba.extending import intrinsic
 from scipy.spatial import cKDTree
 from scipy.special import lambertw
 
@@ -607,76 +611,167 @@ def _fr_nb(d2, kr, r, kl, cm, cut):
     return (_well_nb(d2, kr, r) if d2 < cut else 0.0) + _cone_nb(d2, kl, cm)  # (4.8)
 
 
-@njit(fastmath={"reassoc", "nsz"}, error_model="numpy", cache=True)
-def _cone_row(xi0, xi1, xi2, X0, X1, X2, w, radius2, kl, cm, dd):
-    """``sum_j w_j cone(|x_i - x_j|^2) (x_i - x_j)`` over the agents within the
-    radius (the cone term of (4.8)), and the squared distances into ``dd (N,)``.
+# A vectorisable exp. LLVM calls libm's exp one element at a time, which keeps a
+# loop that needs it scalar; this one is plain arithmetic (SIMD on any x86-64):
+# t = n ln2 + u with n = round(t / ln2), |u| <= ln2 / 2 (Cody-Waite: ln2 in two
+# parts, the first exact times n), exp(u) by its Taylor polynomial to u^13
+# (truncation < 4e-18), times 2^n built from its bits. Measured: within 1 ulp of
+# numpy's exp on [-700, 0].
+_LOG2E = 1.4426950408889634
+_LN2_HI = 6.93147180369123816490e-01  # 32 significant bits: n * _LN2_HI is exact
+_LN2_LO = 1.90821492927058770002e-10
+_EXP_C = tuple(1.0 / math.factorial(k) for k in range(14))
+#: the argument range of :func:`_exp_nb` (its 2^n stays a normal number)
+EXP_MIN = -700.0
 
-    Branch-free, so it vectorises; the sum is reassociated (the one fastmath
-    licence: partial sums per SIMD lane). The self-pair adds ``cone * 0 = 0``.
-    """
+
+@intrinsic
+def _f64_from_bits(typingctx, bits):
+    """The float64 whose IEEE-754 bit pattern is the int64 ``bits``."""
+    if not isinstance(bits, numba.types.Integer):
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], llvm_ir.DoubleType())
+
+    return numba.types.float64(numba.types.int64), codegen
+
+
+# fastmath "contract" only (FMA): reassociation would undo the Cody-Waite split.
+@njit(fastmath={"contract"}, error_model="numpy", cache=True)
+def _exp_nb(t):
+    """``exp(t)`` for ``EXP_MIN <= t <= 0``, to 1 ulp, vectorisable (see above)."""
+    n = math.floor(t * _LOG2E + 0.5)
+    u = (t - n * _LN2_HI) - n * _LN2_LO
+    p = _EXP_C[13]
+    for m in range(12, -1, -1):  # Horner; unrolled by the compiler
+        p = p * u + _EXP_C[m]
+    return p * _f64_from_bits((np.int64(n) + 1023) << 52)
+
+
+def exp_vectorised(t: np.ndarray) -> np.ndarray:
+    """:func:`_exp_nb` over an array (for tests), ``t`` clipped to ``[EXP_MIN, 0]``."""
+    t = np.clip(np.ascontiguousarray(t, dtype=np.float64), EXP_MIN, 0.0)
+    out = np.empty_like(t)
+    _exp_array(t.ravel(), out.ravel())
+    return out
+
+
+@njit(cache=True)
+def _exp_array(t, out):
+    for i in range(t.shape[0]):
+        out[i] = _exp_nb(t[i])
+
+
+class _Fr(NamedTuple):
+    """(4.8) as the vectorised kernels evaluate it: ``fr(q) = kl / sqrt(q + cm2) +
+    cw exp(max(-q inv_r, lo))`` with the Gaussian term 0 from ``q >= cut`` on."""
+
+    kl: float
+    cm2: float
+    cw: float
+    inv_r: float
+    lo: float
+    cut: float
+
+
+def _fr_terms(g: APFGains) -> _Fr:
+    cut = _gauss_cut(2.0 * g.kr / g.r, g.r)
+    lo = min(max(-cut / g.r, EXP_MIN), 0.0)
+    return _Fr(g.kl, g.cm * g.cm, 2.0 * g.kr / g.r, 1.0 / g.r, lo, cut)
+
+
+@njit(inline="always", cache=True)
+def _fr_fast(q, fr):
+    """(4.8) per metre of offset at squared distance ``q`` (m^2), branch-free."""
+    e = fr.cw * _exp_nb(max(-q * fr.inv_r, fr.lo))
+    return fr.kl / math.sqrt(q + fr.cm2) + (e if q < fr.cut else 0.0)  # (4.8)
+
+
+# The one fastmath licence of the pair loops: reassociation of their sums (partial
+# sums per SIMD lane), and FMA contraction.
+_PAIR_MATH = {"reassoc", "nsz", "contract"}
+
+
+@njit(fastmath=_PAIR_MATH, error_model="numpy", cache=True)
+def _row_forces(xi0, xi1, xi2, Y0, Y1, Y2, w, radius2, fr, f):
+    """``sum_j f_j (x_i - y_j)`` with ``f_j = w_j fr(|x_i - y_j|^2)`` inside the
+    radius (0 outside), and each ``f_j`` into ``f``; the partners ``y (P,)`` per
+    component. Branch-free and indexed from 0, so it vectorises (contiguous loads)."""
     g0 = 0.0
     g1 = 0.0
     g2 = 0.0
-    for j in range(X0.shape[0]):
-        d0 = xi0 - X0[j]
-        d1 = xi1 - X1[j]
-        d2 = xi2 - X2[j]
+    for j in range(Y0.shape[0]):
+        d0 = xi0 - Y0[j]
+        d1 = xi1 - Y1[j]
+        d2 = xi2 - Y2[j]
         q = d0 * d0 + d1 * d1 + d2 * d2
-        dd[j] = q
-        f = _cone_nb(q, kl, cm) * (w[j] if q <= radius2 else 0.0)
-        g0 += f * d0
-        g1 += f * d1
-        g2 += f * d2
+        fj = _fr_fast(q, fr) * w[j]
+        fj = fj if q <= radius2 else 0.0
+        f[j] = fj
+        g0 += fj * d0
+        g1 += fj * d1
+        g2 += fj * d2
     return g0, g1, g2
 
 
-def _grad_neighbours_py(x, alive, radius2, n_chunks, kr, r, kl, cm, cut_r, out):
-    """Subtract every live neighbour's (4.8) force from ``out (N, 3)``: all pairs.
+@njit(fastmath=_PAIR_MATH, error_model="numpy", cache=True)
+def _row_scatter(xi, Y, f, acc):
+    """``acc_j += f_j (x_i - y_j)``: one component of the partners' shares (one
+    stored stream per loop, so that it vectorises)."""
+    for j in range(Y.shape[0]):
+        acc[j] += f[j] * (xi - Y[j])
 
-    Per agent ``i``, the cone term of every pair in one vectorised pass
-    (:func:`_cone_row`); then the Gaussian term of the pairs ``(i, j > i)``
-    inside its cut, each pair once, the partner's share into the chunk's own
-    accumulator. Chunk ``c`` takes the rows ``c, c + n_chunks, ...`` so that the
-    triangle is shared evenly.
-    """
+
+@njit(cache=True)
+def _columns(x, alive):
+    """Positions ``x (N, 3)`` as three contiguous columns, and ``w (N,)``: 1.0 for a
+    live agent, 0.0 for a dead one (what the vectorised loops load)."""
     n = x.shape[0]
-    X0 = np.ascontiguousarray(x[:, 0])
-    X1 = np.ascontiguousarray(x[:, 1])
-    X2 = np.ascontiguousarray(x[:, 2])
     w = np.zeros(n)
     for j in range(n):
         if alive[j]:
             w[j] = 1.0
-    acc = np.zeros((n_chunks, n, 3))
+    return (np.ascontiguousarray(x[:, 0]), np.ascontiguousarray(x[:, 1]),
+            np.ascontiguousarray(x[:, 2]), w)
+
+
+#: Accumulators of the all-pairs kernel: a fixed number, so that its sums (and a
+#: run's bits) do not depend on the number of threads.
+DENSE_CHUNKS = 8
+
+
+def _grad_neighbours_py(x, alive, radius2, n_chunks, fr, out):
+    """Subtract every live neighbour's (4.8) force from ``out (N, 3)``: all pairs.
+
+    Each pair ``(i, j > i)`` once: the row ``j > i`` of agent ``i`` in one
+    vectorised pass (:func:`_row_forces`), the partners' equal and opposite
+    shares into the chunk's own structure-of-arrays accumulator
+    (:func:`_row_scatter`). Chunk ``c`` takes the rows ``c, c + n_chunks, ...``
+    so that the triangle is shared evenly.
+    """
+    n = x.shape[0]
+    X0, X1, X2, w = _columns(x, alive)
+    acc = np.zeros((n_chunks, 3, n))
     for c in prange(n_chunks):
-        dd = np.empty(n)
+        f = np.empty(n)
         for i in range(c, n, n_chunks):
             if not alive[i]:
                 continue
-            xi0, xi1, xi2 = X0[i], X1[i], X2[i]
-            g0, g1, g2 = _cone_row(xi0, xi1, xi2, X0, X1, X2, w, radius2, kl, cm, dd)
-            for j in range(i + 1, n):
-                q = dd[j]
-                if q < cut_r and q <= radius2 and alive[j]:
-                    e = _well_nb(q, kr, r)
-                    f0 = e * (xi0 - X0[j])
-                    f1 = e * (xi1 - X1[j])
-                    f2 = e * (xi2 - X2[j])
-                    g0 += f0
-                    g1 += f1
-                    g2 += f2
-                    acc[c, j, 0] += f0
-                    acc[c, j, 1] += f1
-                    acc[c, j, 2] += f2
+            s = i + 1
+            g0, g1, g2 = _row_forces(X0[i], X1[i], X2[i], X0[s:], X1[s:], X2[s:], w[s:],
+                                     radius2, fr, f)
+            _row_scatter(X0[i], X0[s:], f, acc[c, 0, s:])
+            _row_scatter(X1[i], X1[s:], f, acc[c, 1, s:])
+            _row_scatter(X2[i], X2[s:], f, acc[c, 2, s:])
             out[i, 0] -= g0
             out[i, 1] -= g1
             out[i, 2] -= g2
     for j in prange(n):
         for c in range(n_chunks):
-            out[j, 0] += acc[c, j, 0]
-            out[j, 1] += acc[c, j, 1]
-            out[j, 2] += acc[c, j, 2]
+            out[j, 0] += acc[c, 0, j]
+            out[j, 1] += acc[c, 1, j]
+            out[j, 2] += acc[c, 2, j]
 
 
 def _grad_nodes_py(x, nodes, node_mask, alive, assignment, ka, ks, a, cm, cut_a):
@@ -865,9 +960,8 @@ def gradient(
         raise ValueError('method="pairs" needs a neighbour_radius')
     out = node_gradient(x, nodes, g, node_mask, alive, assignment)
     if method == "dense":
-        n_chunks = 1 if small else max(1, min(2 * numba.get_num_threads(), n))
         kernel = _grad_neighbours_serial if small else _grad_neighbours
-        kernel(x, alive, radius2, n_chunks, g.kr, g.r, g.kl, g.cm, cut_r, out)
+        kernel(x, alive, radius2, 1 if small else DENSE_CHUNKS, _fr_terms(g), out)
         return out
     if neighbours is None:
         pairs = _neighbour_pairs(x, alive, float(neighbour_radius))

@@ -31,12 +31,20 @@ neighbour's current position: that is today's model, and
 :func:`quadswarm_cli.multiagent.simulate.simulate_swarm` then takes the
 original code path (:attr:`CommModel.perfect`), bit for bit.
 
-Randomness: one ``numpy.random.Generator`` per run, seeded by the config's
-``seed``; per exchange one float32 uniform draw per directed link (two arrays
-with Gilbert-Elliott: loss, then transition), in row-major ``(i, j)`` order.
-Memory: ``N^2`` records of 9 bytes (the step a packet arrived, the channel
-state) and the positions of the last ``latency + timeout + 1`` steps.
+Randomness: counter-based, seeded by the config's ``seed``. The uniform of directed
+link ``j -> i`` (link number ``l = i N + j + 1``) at exchange step ``k`` in stream ``s``
+(:data:`LOSS`, :data:`TRANSITION`; :data:`INITIAL`, the Gilbert-Elliott state a link
+starts in, at ``k = 0``) is ``u = (z >> 11) 2^-53`` with ``z = mix(key + l G)`` and
+``key = mix(base + (3 k + s + 1) G)``, ``base = mix(COMM_SALT 2^32 + seed)``, all mod
+2^64 (``mix``: SplitMix64's finaliser, ``G``: its increment): :func:`draw_key` and
+:func:`link_uniforms` (numpy, the definition). No draws are stored or consumed, and a
+draw does not depend on which thread visits the link. A packet is lost when its
+``u`` is below the loss probability. Memory: ``N^2`` records of 9 bytes (the step a
+packet arrived, the channel state) and the positions of the last
+``latency + timeout + 1`` steps.
 
+One kernel does a step's exchange and forces row by row (agent ``i``'s records),
+each row's links in vectorised passes (:func:`_deliver_row`, :func:`_record_row`).
 :func:`gradient_views_reference` (numpy) and :func:`gradient_views` (numba)
 compute ``grad_{x_i} V_i`` from the records and are held equal by a test.
 """
@@ -48,7 +56,7 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-from numba import prange
+from numba import njit, prange
 
 from quadswarm_cli.multiagent import apf
 from quadswarm_cli.multiagent.apf import APFGains
@@ -108,57 +116,168 @@ class CommModel:
         return self.lossless and self.latency == 0 and self.period == 1
 
 
-def _deliver_py(k, pos, alive, radius2, model, rate, p_gb, p_bg, loss_good, loss_bad,
-                u_loss, u_state, bad, heard_at):
-    """One exchange at step ``k``: a delivered packet ``j -> i`` sets ``heard_at[i, j] = k``;
-    returns (packets sent, packets delivered). Row ``i`` is written by one thread only."""
-    n = pos.shape[0]
+# ----------------------------------------------------------------------------- draws
+_MASK = (1 << 64) - 1
+_GOLDEN = 0x9E3779B97F4A7C15
+_MIX1 = 0xBF58476D1CE4E5B9
+_MIX2 = 0x94D049BB133111EB
+#: draw streams: a packet's loss, a Gilbert-Elliott transition, a link's initial state
+LOSS, TRANSITION, INITIAL = 0, 1, 2
+
+
+def _mix64_int(z: int) -> int:
+    """SplitMix64's finaliser on a Python int (mod 2^64)."""
+    z = ((z ^ (z >> 30)) * _MIX1) & _MASK
+    z = ((z ^ (z >> 27)) * _MIX2) & _MASK
+    return z ^ (z >> 31)
+
+
+def draw_key(seed: int, k: int, stream: int) -> int:
+    """The 64-bit key of the draws of exchange step ``k`` and ``stream`` (module docstring)."""
+    base = _mix64_int(((COMM_SALT << 32) + seed) & _MASK)
+    return _mix64_int((base + (3 * k + stream + 1) * _GOLDEN) & _MASK)
+
+
+def link_uniforms(key: int, n: int) -> np.ndarray:
+    """(N, N) the uniforms ``u_ij`` in [0, 1) of one key, plain numpy (the definition)."""
+    link = np.arange(1, n * n + 1, dtype=np.uint64).reshape(n, n)
+    z = np.uint64(key) + link * np.uint64(_GOLDEN)
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(_MIX1)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(_MIX2)
+    z = z ^ (z >> np.uint64(31))
+    return (z >> np.uint64(11)).astype(np.float64) * 2.0**-53
+
+
+_GOLDEN_U = np.uint64(_GOLDEN)
+_MIX1_U = np.uint64(_MIX1)
+_MIX2_U = np.uint64(_MIX2)
+_S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
+
+
+@njit(inline="always", cache=True)
+def _uniform(key, link):
+    """:func:`link_uniforms`'s ``u`` of link number ``link`` (``i N + j + 1``), compiled."""
+    z = key + np.uint64(link) * _GOLDEN_U
+    z = (z ^ (z >> _S30)) * _MIX1_U
+    z = (z ^ (z >> _S27)) * _MIX2_U
+    z = z ^ (z >> _S31)
+    return np.float64(z >> _S11) * 2.0**-53
+
+
+# ----------------------------------------------------------------------------- kernel
+
+
+@njit(fastmath=apf._PAIR_MATH, error_model="numpy", cache=True)
+def _deliver_row(i, k, xi0, xi1, xi2, X0, X1, X2, alive, radius2, ge, rate, p_gb, p_bg,
+                 loss_good, loss_bad, key_loss, key_state, bad, heard):
+    """Row ``i`` of one exchange at step ``k``: a delivered packet ``j -> i`` sets
+    ``heard[j] = k``; Gilbert-Elliott states ``bad (N,)`` step on. Returns (sent,
+    delivered). Branch-free over ``j`` (``&``, not ``and``), so it vectorises."""
+    n = X0.shape[0]
+    sent = 0
+    delivered = 0
+    row = i * n + 1
+    for j in range(n):
+        live = alive[j] & (j != i)
+        u = _uniform(key_loss, row + j)
+        if ge:
+            b = bad[j]
+            kept = u >= (loss_bad if b else loss_good)
+            v = _uniform(key_state, row + j)
+            bad[j] = ((v >= p_bg) if b else (v < p_gb)) if live else b
+        else:
+            kept = u >= rate
+        d0 = xi0 - X0[j]
+        d1 = xi1 - X1[j]
+        d2 = xi2 - X2[j]
+        send = live & (d0 * d0 + d1 * d1 + d2 * d2 <= radius2)
+        ok = send & kept
+        sent += np.int64(send)
+        delivered += np.int64(ok)
+        heard[j] = k if ok else heard[j]
+    return sent, delivered
+
+
+@njit(fastmath=apf._PAIR_MATH, error_model="numpy", cache=True)
+def _record_row(k, xi0, xi1, xi2, R0, R1, R2, w, heard, h_min, base, slots, latency,
+                radius2, fr):
+    """``sum_j fr(|x_i - y_ij|^2) (x_i - y_ij)`` over the live records of row ``i``
+    (``heard[j] >= h_min``, ``w[j] = 1`` for a live ``j``; the row's own entry is
+    never heard): ``y_ij`` is ``x_j`` at step ``max(heard[j] - latency, 0)``, read from
+    the ring ``R (H N,)`` per component (slot ``s`` at ``s N``; ``base``: the step
+    slot 0 holds this lap). Branch-free over ``j`` (gathered loads), so it vectorises."""
+    n = heard.shape[0]
+    g0 = 0.0
+    g1 = 0.0
+    g2 = 0.0
+    for j in range(n):
+        h = heard[j]
+        wj = w[j] if h >= h_min else 0.0
+        t = max(h - latency, 0) - base  # the slot of that step ...
+        t = t + slots if t < 0 else t  # ... from the lap before
+        idx = np.uint64((t if wj != 0.0 else 0) * n + j)  # unsigned: no wraparound test
+        d0 = xi0 - R0[idx]
+        d1 = xi1 - R1[idx]
+        d2 = xi2 - R2[idx]
+        q = d0 * d0 + d1 * d1 + d2 * d2
+        f = apf._fr_fast(q, fr) * wj
+        f = f if q <= radius2 else 0.0
+        g0 += f * d0
+        g1 += f * d1
+        g2 += f * d2
+    return g0, g1, g2
+
+
+def _links_py(k, x, alive, radius2, deliver, ge, rate, p_gb, p_bg, loss_good, loss_bad,
+              key_loss, key_state, bad, heard_at, ring, slots, latency, timeout, forces, fr,
+              out):
+    """Step ``k`` of every live agent's link records, row ``i`` by one thread: with
+    ``deliver`` the exchange (:func:`_deliver_row`), then with ``forces`` the (4.8)
+    forces of the records subtracted from ``out (N, 3)`` (:func:`_record_row`).
+    ``ring (3, H N)``: the positions of the last ``H = slots`` steps, step ``s`` in slot
+    ``s % H``; ``heard_at``'s diagonal is -1 (nobody hears itself). Returns (packets
+    sent, packets delivered)."""
+    n = x.shape[0]
+    X0, X1, X2, w = apf._columns(x, alive)
+    base = k - k % slots
+    h_min = 0 if timeout < 0 else max(k - timeout, 0)
     sent = 0
     delivered = 0
     for i in prange(n):
         if not alive[i]:
             continue
-        for j in range(n):
-            if j == i or not alive[j]:
-                continue
-            if model == GILBERT_ELLIOTT:
-                lost = u_loss[i, j] < (loss_bad if bad[i, j] else loss_good)
-                if bad[i, j]:
-                    bad[i, j] = not (u_state[i, j] < p_bg)
-                else:
-                    bad[i, j] = u_state[i, j] < p_gb
-            else:
-                lost = u_loss[i, j] < rate
-            d0 = pos[i, 0] - pos[j, 0]
-            d1 = pos[i, 1] - pos[j, 1]
-            d2 = pos[i, 2] - pos[j, 2]
-            if d0 * d0 + d1 * d1 + d2 * d2 > radius2:
-                continue
-            sent += 1
-            if not lost:
-                delivered += 1
-                heard_at[i, j] = k
+        if deliver:
+            s, d = _deliver_row(i, k, X0[i], X1[i], X2[i], X0, X1, X2, alive, radius2, ge,
+                                rate, p_gb, p_bg, loss_good, loss_bad, key_loss, key_state,
+                                bad[i], heard_at[i])
+            sent += s
+            delivered += d
+        if forces:
+            g0, g1, g2 = _record_row(k, X0[i], X1[i], X2[i], ring[0], ring[1], ring[2], w,
+                                     heard_at[i], h_min, base, slots, latency, radius2, fr)
+            out[i, 0] -= g0
+            out[i, 1] -= g1
+            out[i, 2] -= g2
     return sent, delivered
 
 
-_deliver, _deliver_serial = apf._compile_twice(_deliver_py)
+_links, _links_serial = apf._compile_twice(_links_py)
 
 
 class LinkState:
     """Every agent's records of every other agent over one run (module docstring).
 
     A record is the step ``heard_at[i, j]`` its packet arrived (-1: never); the
-    position it carries is ``x_j(max(heard_at - latency, 0))``, kept in the ring
-    ``history (H, N, 3)`` of the last ``H = latency + timeout + 1`` steps (every
-    step of the run when records never expire), so a link costs 9 bytes, not a
-    copied position. ``bad (N, N)``: the Gilbert-Elliott state of each link;
-    ``sent``, ``delivered``: packet counts. ``n_steps``: the run's length.
+    position it carries is ``x_j(max(heard_at - latency, 0))``, kept in a ring of the
+    last ``H = latency + timeout + 1`` steps (every step of the run when records never
+    expire), so a link costs 9 bytes, not a copied position. ``bad (N, N)``: the
+    Gilbert-Elliott state of each link; ``sent``, ``delivered``: packet counts.
+    ``n_steps``: the run's length.
     """
 
     def __init__(self, model: CommModel, x0: np.ndarray, n_steps: int | None = None):
         n = x0.shape[0]
         self.model = model
-        self.rng = np.random.default_rng([COMM_SALT, model.seed])
         self.heard_at = np.full((n, n), -1, dtype=np.int64)
         if model.timeout >= 0:
             slots = model.latency + model.timeout + 1
@@ -166,40 +285,71 @@ class LinkState:
             raise ValueError("records that never expire need the run's n_steps")
         else:
             slots = n_steps + model.latency + 1
-        self.history = np.repeat(np.asarray(x0, dtype=np.float64)[None], slots, 0)
+        self.slots = slots
+        x0 = np.asarray(x0, dtype=np.float64)
+        self._ring = np.ascontiguousarray(np.tile(x0.T, (1, slots)))  # (3, H N)
         if model.model == GILBERT_ELLIOTT:
-            self.bad = self.rng.random((n, n)) < model.bad_fraction
+            self.bad = link_uniforms(draw_key(model.seed, 0, INITIAL), n) < model.bad_fraction
         else:
             self.bad = np.zeros((n, n), dtype=bool)
         self.sent = 0
         self.delivered = 0
 
+    @property
+    def history(self) -> np.ndarray:
+        """(H, N, 3) m: the ring of past positions, step ``s`` at ``s % H``."""
+        n = self.heard_at.shape[0]
+        return self._ring.reshape(3, self.slots, n).transpose(1, 2, 0)
+
+    def _run(self, k: int, pos: np.ndarray, alive: np.ndarray, radius: float | None,
+             deliver: bool, forces: bool, fr, out: np.ndarray) -> None:
+        m = self.model
+        n = pos.shape[0]
+        radius2 = math.inf if radius is None else float(radius) ** 2
+        ge = m.model == GILBERT_ELLIOTT
+        kernel = _links_serial if _serial(n) else _links
+        sent, delivered = kernel(
+            k, pos, alive, radius2, deliver, ge, m.rate, m.p_good_bad, m.p_bad_good,
+            m.loss_good, m.loss_bad, np.uint64(draw_key(m.seed, k, LOSS)),
+            np.uint64(draw_key(m.seed, k, TRANSITION)), self.bad, self.heard_at, self._ring,
+            self.slots, m.latency, m.timeout, forces, fr, out)
+        self.sent += sent
+        self.delivered += delivered
+
+    def _remember(self, k: int, pos: np.ndarray) -> np.ndarray:
+        pos = np.ascontiguousarray(pos, dtype=np.float64)
+        n = pos.shape[0]
+        slot = k % self.slots
+        self._ring[:, slot * n:(slot + 1) * n] = pos.T
+        return pos
+
     def exchange(self, k: int, pos: np.ndarray, alive: np.ndarray,
                  radius: float | None) -> None:
         """Step ``k`` with true positions ``pos (N, 3)``: remember them, and exchange
         packets if ``k`` is an exchange step."""
-        m = self.model
-        self.history[k % self.history.shape[0]] = pos
-        if k % m.period:
-            return
-        n = pos.shape[0]
-        u_loss = self.rng.random((n, n), dtype=np.float32)
-        u_state = self.rng.random((n, n), dtype=np.float32) if m.model == GILBERT_ELLIOTT \
-            else u_loss
-        radius2 = math.inf if radius is None else float(radius) ** 2
-        kernel = _deliver_serial if _serial(n) else _deliver
-        sent, delivered = kernel(k, np.ascontiguousarray(pos), alive, radius2, m.model,
-                                 m.rate, m.p_good_bad, m.p_bad_good, m.loss_good, m.loss_bad,
-                                 u_loss, u_state, self.bad, self.heard_at)
-        self.sent += sent
-        self.delivered += delivered
+        pos = self._remember(k, pos)
+        if k % self.model.period == 0:
+            self._run(k, pos, np.ascontiguousarray(alive, dtype=np.bool_), radius, True,
+                      False, _NO_FORCES, np.zeros((0, 3)))
+
+    def step(self, k: int, x: np.ndarray, nodes: np.ndarray, g: APFGains,
+             node_mask: np.ndarray | None, radius: float | None, alive: np.ndarray,
+             assignment: np.ndarray | None) -> np.ndarray:
+        """:meth:`exchange` and then :meth:`gradient` at step ``k``, in one pass over the
+        links: ``grad_{x_i} V_i (N, 3)``, PU/m."""
+        x, nodes, node_mask, _, alive, assignment = apf._prepare(
+            x, nodes, node_mask, radius, alive, assignment)
+        self._remember(k, x)
+        out = apf.node_gradient(x, nodes, g, node_mask, alive, assignment)
+        self._run(k, x, alive, radius, k % self.model.period == 0, True, apf._fr_terms(g), out)
+        return out
 
     @property
     def known(self) -> np.ndarray:
         """(N, N, 3) m: ``known[i, j]``, the position ``i``'s record of ``j`` carries
         (meaningless where ``heard_at`` is -1)."""
         n = self.heard_at.shape[0]
-        src = np.maximum(self.heard_at - self.model.latency, 0) % self.history.shape[0]
+        src = np.maximum(self.heard_at - self.model.latency, 0) % self.slots
         return self.history[src, np.arange(n)[None, :]]
 
     def heard(self, k: int, alive: np.ndarray) -> np.ndarray:
@@ -223,6 +373,10 @@ class LinkState:
         """Packet counts of the run and the measured loss fraction."""
         return {"packets_sent": int(self.sent), "packets_delivered": int(self.delivered),
                 "link_loss_measured": 1.0 - self.delivered / self.sent if self.sent else 0.0}
+
+
+#: the (4.8) terms passed when a kernel call computes no forces
+_NO_FORCES = apf._Fr(0.0, 1.0, 0.0, 1.0, 0.0, -1.0)
 
 
 def _serial(n: int) -> bool:
@@ -253,40 +407,6 @@ def gradient_views_reference(x: np.ndarray, known: np.ndarray, heard: np.ndarray
     return grad - np.sum(frp[:, :, None] * diff, axis=1)
 
 
-def _grad_views_py(x, history, heard_at, k, timeout, latency, alive, radius2, kr, r, kl, cm,
-                   cut_r, out):
-    """Subtract each agent's heard neighbours' (4.8) forces, at their records, from ``out``."""
-    n = x.shape[0]
-    slots = history.shape[0]
-    for i in prange(n):
-        if not alive[i]:
-            continue
-        g0 = 0.0
-        g1 = 0.0
-        g2 = 0.0
-        for j in range(n):
-            h = heard_at[i, j]
-            if j == i or h < 0 or not alive[j] or (timeout >= 0 and k - h > timeout):
-                continue
-            s = max(h - latency, 0) % slots
-            d0 = x[i, 0] - history[s, j, 0]
-            d1 = x[i, 1] - history[s, j, 1]
-            d2 = x[i, 2] - history[s, j, 2]
-            q = d0 * d0 + d1 * d1 + d2 * d2
-            if q > radius2:
-                continue
-            f = apf._fr_nb(q, kr, r, kl, cm, cut_r)
-            g0 += f * d0
-            g1 += f * d1
-            g2 += f * d2
-        out[i, 0] -= g0
-        out[i, 1] -= g1
-        out[i, 2] -= g2
-
-
-_grad_views, _grad_views_serial = apf._compile_twice(_grad_views_py)
-
-
 def gradient_views(x: np.ndarray, history: np.ndarray, heard_at: np.ndarray, k: int,
                    timeout: int, latency: int, nodes: np.ndarray, g: APFGains,
                    node_mask=None, neighbour_radius: float | None = None, alive=None,
@@ -299,8 +419,14 @@ def gradient_views(x: np.ndarray, history: np.ndarray, heard_at: np.ndarray, k: 
         x, nodes, node_mask, neighbour_radius, alive, assignment)
     out = apf.node_gradient(x, nodes, g, node_mask, alive, assignment)
     n = x.shape[0]
-    cut_r = apf._gauss_cut(2.0 * g.kr / g.r, g.r)
-    kernel = _grad_views_serial if _serial(n) else _grad_views
-    kernel(x, np.ascontiguousarray(history, dtype=np.float64), heard_at, int(k), int(timeout),
-           int(latency), alive, radius2, g.kr, g.r, g.kl, g.cm, cut_r, out)
+    history = np.asarray(history, dtype=np.float64)
+    slots = history.shape[0]
+    ring = np.ascontiguousarray(history.transpose(2, 0, 1).reshape(3, slots * n))
+    heard = np.array(heard_at, dtype=np.int64)
+    np.fill_diagonal(heard, -1)
+    kernel = _links_serial if _serial(n) else _links
+    kernel(int(k), x, alive, radius2, False, False, 0.0, 0.0, 0.0, 0.0, 0.0, np.uint64(0),
+           np.uint64(0), np.zeros((n, n), dtype=np.bool_),
+           heard, ring, slots, int(latency),
+           int(timeout), True, apf._fr_terms(g), out)
     return out

@@ -183,9 +183,8 @@ def simulate_swarm(
                 neighbours=neighbours,
             )
         else:
-            links.exchange(k, pos, alive, setup.neighbour_radius)
-            grad = links.gradient(k, pos, nodes, setup.apf, active, setup.neighbour_radius,
-                                  alive, setup.assignment)
+            grad = links.step(k, pos, nodes, setup.apf, active, setup.neighbour_radius,
+                              alive, setup.assignment)
         if obs is not None:
             obstacle_field.gradient(pos, obs, alive, grad)
         u = pointmass_control(vel, grad, setup.K, setup.phi_b)
