@@ -243,11 +243,11 @@ def _links_py(k, x, alive, radius2, deliver, ge, rate, p_gb, p_bg, loss_good, lo
     h_min = 0 if timeout < 0 else max(k - timeout, 0)
     sent = 0
     delivered = 0
-    for i in prange(n):
+    for i in prange(n):  # i is unsigned in the parallel copy: int64 below, not float64
         if not alive[i]:
             continue
         if deliver:
-            s, d = _deliver_row(i, k, X0[i], X1[i], X2[i], X0, X1, X2, alive, radius2, ge,
+            s, d = _deliver_row(np.int64(i), k, X0[i], X1[i], X2[i], X0, X1, X2, alive, radius2, ge,
                                 rate, p_gb, p_bg, loss_good, loss_bad, key_loss, key_state,
                                 bad[i], heard_at[i])
             sent += s
