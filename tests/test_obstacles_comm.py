@@ -283,6 +283,29 @@ def test_link_draws_are_the_documented_hash(n):
     assert abs(1 - bern.delivered / bern.sent - 0.3) < 0.001 + 4 * 0.46 / math.sqrt(bern.sent)
 
 
+def test_a_fused_step_is_an_exchange_then_the_record_gradient():
+    """LinkState.step (exchange and forces in one kernel pass, what runs use) gives the
+    records and the gradient of exchange() followed by gradient(), bit for bit."""
+    rng = np.random.default_rng(12)
+    n, m = 300, 2
+    g = lemma_gains(n, m, 2.0, ka=1.0, cm=1.0, cs=10.0, dl=0.001, ds=0.001)
+    model = CommModel(rate=0.3, latency=3, period=2, timeout=5, seed=3)
+    x = rng.uniform(-20, 20, (n, 3))
+    nodes = rng.uniform(-5, 5, (m, 3))
+    alive = rng.random(n) > 0.05
+    fused, split = LinkState(model, x), LinkState(model, x)
+    for k in range(12):
+        x = x + rng.normal(0, 0.05, x.shape)
+        got = fused.step(k, x, nodes, g, None, 15.0, alive, None)
+        split.exchange(k, x, alive, 15.0)
+        ref = split.gradient(k, x, nodes, g, None, 15.0, alive, None)
+        assert np.array_equal(got, ref) and np.array_equal(fused.heard_at, split.heard_at)
+    assert fused.sent == split.sent > 0 and fused.delivered == split.delivered > 0
+    known = fused.known
+    np.testing.assert_allclose(got, gradient_views_reference(
+        x, known, fused.heard(11, alive), nodes, g, None, 15.0, alive), rtol=0, atol=1e-9)
+
+
 def test_record_gradient_kernel_equals_the_reference():
     rng = np.random.default_rng(9)
     n, m = 80, 3
