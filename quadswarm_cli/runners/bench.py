@@ -143,7 +143,7 @@ def bench_swarm(n_dense: int = 1000, n_sparse: int = 10_000, sparse_t_f: float =
                         "ratio_to_dense": t_lossy / t_dense, "target_ratio_to_dense": 1.3},
         "sparse": {"agents": n_sparse, "communication_radius": radius, "dt": 0.01,
                    "simulated_s": sparse_t_f, "wall_s": t_sparse,
-                   "real_time_factor": sparse_t_f / t_sparse, "target_real_time_factor": 0.1},
+                   "real_time_factor": sparse_t_f / t_sparse, "target_real_time_factor": 2.0},
         "failure_yaml": {"agents": 4, "dt": failure.simulation.dt,
                          "simulated_s": failure.simulation.t_f, "wall_s": t_fail,
                          "target_wall_s": 5.0},
