@@ -17,10 +17,15 @@ from quadswarm_cli.multiagent.apf import APFGains, gradient, lemma_gains, single
 from quadswarm_cli.multiagent.comm import (
     BERNOULLI,
     GILBERT_ELLIOTT,
+    INITIAL,
+    LOSS,
+    TRANSITION,
     CommModel,
     LinkState,
+    draw_key,
     gradient_views,
     gradient_views_reference,
+    link_uniforms,
 )
 from quadswarm_cli.multiagent.simulate import NodePlan, SwarmSetup, simulate_swarm
 from quadswarm_cli.runners.swarm import swarm_setup_of
@@ -245,6 +250,60 @@ def test_gilbert_elliott_long_run_loss_is_the_stationary_value():
     for k in range(200):
         bern.exchange(k, x, alive, None)
     assert abs(1.0 - bern.delivered / bern.sent - 0.188) < 0.005
+
+
+@pytest.mark.parametrize("n", [30, 400])  # the serial and the parallel kernel
+def test_link_draws_are_the_documented_hash(n):
+    """Deliveries and Gilbert-Elliott states follow link_uniforms (the numpy definition
+    of the counter-based draws) exactly: a packet j -> i is lost iff its loss uniform
+    is below the loss probability of the link's state, and the state steps on by its
+    transition uniform; out-of-range links send nothing but their state steps on."""
+    rng = np.random.default_rng(6)
+    x = np.c_[rng.uniform(-10, 10, (n, 2)), np.zeros(n)]
+    alive = rng.random(n) > 0.1
+    m = CommModel(model=GILBERT_ELLIOTT, p_good_bad=0.3, p_bad_good=0.4, loss_good=0.1,
+                  loss_bad=0.8, seed=17)
+    links = LinkState(m, x, 10)
+    bad = link_uniforms(draw_key(17, 0, INITIAL), n) < m.bad_fraction
+    assert np.array_equal(links.bad, bad) and 0 < bad.mean() < 1
+    pair = alive[:, None] & alive[None, :] & ~np.eye(n, dtype=bool)
+    in_range = np.sum((x[:, None] - x[None]) ** 2, axis=-1) <= 8.0**2
+    for k in range(3):
+        links.exchange(k, x, alive, 8.0)
+        u = link_uniforms(draw_key(17, k, LOSS), n)
+        v = link_uniforms(draw_key(17, k, TRANSITION), n)
+        delivered = pair & in_range & (u >= np.where(bad, m.loss_bad, m.loss_good))
+        assert np.array_equal(links.heard_at == k, delivered)
+        bad = np.where(pair, np.where(bad, v >= m.p_bad_good, v < m.p_good_bad), bad)
+        assert np.array_equal(links.bad, bad)
+    # the draws are uniform: a Bernoulli run's loss fraction (4 sigma = 0.001)
+    bern = LinkState(CommModel(rate=0.3, seed=5), x, 10)
+    for k in range(10):
+        bern.exchange(k, x, alive, None)
+    assert abs(1 - bern.delivered / bern.sent - 0.3) < 0.001 + 4 * 0.46 / math.sqrt(bern.sent)
+
+
+def test_a_fused_step_is_an_exchange_then_the_record_gradient():
+    """LinkState.step (exchange and forces in one kernel pass, what runs use) gives the
+    records and the gradient of exchange() followed by gradient(), bit for bit."""
+    rng = np.random.default_rng(12)
+    n, m = 300, 2
+    g = lemma_gains(n, m, 2.0, ka=1.0, cm=1.0, cs=10.0, dl=0.001, ds=0.001)
+    model = CommModel(rate=0.3, latency=3, period=2, timeout=5, seed=3)
+    x = rng.uniform(-20, 20, (n, 3))
+    nodes = rng.uniform(-5, 5, (m, 3))
+    alive = rng.random(n) > 0.05
+    fused, split = LinkState(model, x), LinkState(model, x)
+    for k in range(12):
+        x = x + rng.normal(0, 0.05, x.shape)
+        got = fused.step(k, x, nodes, g, None, 15.0, alive, None)
+        split.exchange(k, x, alive, 15.0)
+        ref = split.gradient(k, x, nodes, g, None, 15.0, alive, None)
+        assert np.array_equal(got, ref) and np.array_equal(fused.heard_at, split.heard_at)
+    assert fused.sent == split.sent > 0 and fused.delivered == split.delivered > 0
+    known = fused.known
+    np.testing.assert_allclose(got, gradient_views_reference(
+        x, known, fused.heard(11, alive), nodes, g, None, 15.0, alive), rtol=0, atol=1e-9)
 
 
 def test_record_gradient_kernel_equals_the_reference():
