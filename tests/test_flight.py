@@ -190,6 +190,55 @@ def test_stage_angles_by_angle_addition_are_as_good_as_libm():
         assert abs(s - np.sin(ai + hi)) <= 4e-16 and abs(c - np.cos(ai + hi)) <= 4e-16
 
 
+def _kernel_trig(angles: np.ndarray) -> np.ndarray:
+    """sin/cos of ``angles`` as the lane kernel computes them (vectorised polynomial, FMA),
+    ``(n, 2)``; the angles are laid out three per lane, ``LANES`` lanes a call."""
+    from quadswarm_cli.flight.simulate import _ROWS, _S, _TR, LANES, _lane_angle_trig
+
+    L = LANES
+    out = np.empty((angles.size, 2))
+    W = np.zeros(_ROWS * L)
+    for i in range(0, angles.size, 3 * L):
+        chunk = angles[i:i + 3 * L]
+        x = np.zeros(3 * L)
+        x[:chunk.size] = chunk
+        W[_S * L:(_S + 3) * L] = x.reshape(L, 3).T.ravel()  # row a, lane j: angle 3j + a
+        _lane_angle_trig(W, L)
+        tr = W[_TR * L:(_TR + 6) * L].reshape(6, L)  # rows sin a0, cos a0, sin a1, ...
+        out[i:i + chunk.size, 0] = tr[0::2].T.ravel()[:chunk.size]
+        out[i:i + chunk.size, 1] = tr[1::2].T.ravel()[:chunk.size]
+    return out
+
+
+@pytest.mark.parametrize("bound", [0.5 * np.pi, np.pi, 100.0, 1.0e6])
+def test_the_kernels_polynomial_sincos_is_within_1e_15_of_libm(bound):
+    # attitude angles: |phi|, |theta| < pi/2 (past it the vehicle has flipped), psi any
+    # value up to the divergence limit 1e6; the quadrant boundaries and 0 included
+    from quadswarm_cli.flight.simulate import _poly_trig
+    from quadswarm_cli.flight.trig import SINCOS_LIMIT
+
+    assert bound <= SINCOS_LIMIT
+    rng = np.random.default_rng(3)
+    x = np.concatenate([rng.uniform(-bound, bound, 30_000),
+                        np.arange(-8, 9) * 0.25 * np.pi, [0.0, bound, -bound]])
+    x = x[np.abs(x) <= bound]
+    sc = _kernel_trig(x)
+    assert np.abs(sc[:, 0] - np.sin(x)).max() < 1e-15
+    assert np.abs(sc[:, 1] - np.cos(x)).max() < 1e-15
+    # the one-vehicle loop's scalar call gives the same bits as the lanes
+    for xi, (s, c) in zip(x[:300:3], sc[:300:3], strict=True):
+        t = _poly_trig(np.array([xi, 0.0, 0.0]))
+        assert (t[0], t[1]) == (s, c)
+
+
+def test_the_kernels_sincos_falls_back_to_libm_past_its_range_and_for_nan():
+    x = np.array([2.0e6, -3.0e7, 1.0e300, np.nan, np.inf, -np.inf])
+    sc = _kernel_trig(x)
+    with np.errstate(invalid="ignore"):
+        np.testing.assert_array_equal(sc[:, 0], np.sin(x))
+        np.testing.assert_array_equal(sc[:, 1], np.cos(x))
+
+
 def test_batched_equals_one_at_a_time(thesis_gains):
     table = _table("coupled", 1.0)
     gains = thesis_gains[None] * np.array([[1.0], [0.5], [1.5]])

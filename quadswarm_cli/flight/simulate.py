@@ -19,7 +19,7 @@ import numpy as np
 
 from quadswarm_cli.controllers import Controller, Law, default_law
 from quadswarm_cli.controllers.base import rebind
-from quadswarm_cli.flight import model
+from quadswarm_cli.flight import model, trig
 from quadswarm_cli.flight.params import Vehicle
 
 # OpenMP threads that spin while they wait burn the cores other processes need:
@@ -31,6 +31,11 @@ Engine = Literal["numba", "numpy"]
 Integrator = Literal["rk4", "euler"]
 
 _jit = numba.njit(cache=True, error_model="numpy", inline="always")
+#: The flight kernels' maths contracts ``a * b + c`` into a fused multiply-add (half the
+#: operations, one rounding instead of two): their sin/cos and integration steps are
+#: compiled with it (the numpy reference and the swarm's step are not).
+_FMA = {"contract"}
+_jit_fma = numba.njit(cache=True, error_model="numpy", fastmath=_FMA)
 
 
 # The jitted functions call each other by their module-level names in ``model``;
@@ -87,6 +92,11 @@ def _stage_trig(trig, state, h, k):
 
 _trig_of = _jit(model.trig_of)
 _angle_trig = _jit(_rebind(model.angle_trig, trig_of=_trig_of))
+# the flight kernels' sin/cos of the attitude: the polynomial of flight/trig.py (a call,
+# compiled as the lanes' vectorised _lane_angle_trig is, for the same bits)
+_sincos = _jit(trig.sincos)
+_poly_trig = _jit_fma(_rebind(model.angle_trig, trig_of=_jit(_rebind(
+    trig.trig_of, angle_sincos=_jit(_rebind(trig.angle_sincos, sincos=_sincos))))))
 _is_diverged = _jit(_rebind(model.is_diverged, _beyond=_jit(model._beyond)))
 _components = _jit(model.components)
 _input_components = _jit(model.input_components)
@@ -128,6 +138,12 @@ def _advance(s, Ua, Wr, p, dt, use_rk4, trig, drag=None):
     s[0], s[1], s[2], s[3], s[4], s[5] = x[0], x[1], x[2], x[3], x[4], x[5]
     s[6], s[7], s[8], s[9], s[10], s[11] = x[6], x[7], x[8], x[9], x[10], x[11]
     return True
+
+
+#: :func:`_advance` as the flight kernels take it (a call, compiled as the lanes'
+#: vectorised :func:`_lane_steps` is, so that a lane's step and a lone vehicle's agree
+#: to the bit); the swarm's :func:`_position_step` inlines the plain one.
+_advance_fma = _jit_fma(_advance.py_func)
 
 
 @dataclass(frozen=True)
@@ -270,19 +286,19 @@ def _fly_one(b, gains, table, group, x0, p, dt, n_steps, use_rk4, cset, mem, rec
     sm = np.empty(12)
     turb = np.zeros(3)
     Wr_p = 0.0
-    trig = _angle_trig(s)
+    trig = _poly_trig(s)
     for k in range(n_steps + 1):
         if frozen:
             for c in range(4):
                 Ua[c] = 0.0
         else:
-            trig = _angle_trig(s)
+            trig = _poly_trig(s)
             if k % n_ctrl == 0:
                 tick = k // n_ctrl
                 if noisy:
                     _measure(s, key, k, std, sm)
                     _control(sm, ref[k], gains[b], Wr, cset, p, dt * n_ctrl, mb, U,
-                             _angle_trig(sm))
+                             _poly_trig(sm))
                 else:
                     _control(s, ref[k], gains[b], Wr, cset, p, dt * n_ctrl, mb, U, trig)
                 buf[tick % (n_delay + 1)] = U
@@ -301,9 +317,9 @@ def _fly_one(b, gains, table, group, x0, p, dt, n_steps, use_rk4, cset, mem, rec
             continue
         if cdm > 0.0:
             wx, wy, wz = _wind(k * dt, k, key, wpar, turb, dt, turbulent)
-            ok = _advance(s, Ua, Wr_p, pv, dt, use_rk4, trig, (cdm, wx, wy, wz))
+            ok = _advance_fma(s, Ua, Wr_p, pv, dt, use_rk4, trig, (cdm, wx, wy, wz))
         else:
-            ok = _advance(s, Ua, Wr_p, pv, dt, use_rk4, trig)
+            ok = _advance_fma(s, Ua, Wr_p, pv, dt, use_rk4, trig)
         if not ok:
             frozen = True
             div_step[b] = k + 1
@@ -383,6 +399,30 @@ def _lane_set_inputs(W, r, j, u):
     W[r * L + j], W[(r + 1) * L + j], W[(r + 2) * L + j], W[(r + 3) * L + j] = u
 
 
+@_jit
+def _lane_sincos(W, a, j):
+    """Rows ``_TR + 2a``, ``_TR + 2a + 1`` of lane ``j``: :func:`trig.sincos` of angle ``a``."""
+    L = LANES
+    W[(_TR + 2 * a) * L + j], W[(_TR + 2 * a + 1) * L + j] = _sincos(W[(_S + a) * L + j])
+
+
+@_jit_fma  # not inlined: inlined it does not vectorise
+def _lane_angle_trig(W, n):
+    """The base sin/cos of the step (rows ``_TR``) of lanes ``0 .. n-1``: their attitude's
+    :func:`_poly_trig`, the polynomial for all lanes at once (the loop vectorises, as
+    :func:`_lane_rotors`), then libm for an angle past ``trig.SINCOS_LIMIT``."""
+    L = LANES
+    for j in range(n):
+        _lane_sincos(W, 0, j)
+        _lane_sincos(W, 1, j)
+        _lane_sincos(W, 2, j)
+    for j in range(n):
+        for a in range(3):
+            x = W[(_S + a) * L + j]
+            if not abs(x) <= trig.SINCOS_LIMIT:
+                W[(_TR + 2 * a) * L + j], W[(_TR + 2 * a + 1) * L + j] = np.sin(x), np.cos(x)
+
+
 @numba.njit(cache=True, error_model="numpy")  # not inlined: inlined it does not vectorise
 def _lane_rotors(W, n, p):
     """The rotor map of lanes ``0 .. n-1``: the commanded inputs (rows ``_UC``) to the
@@ -395,7 +435,7 @@ def _lane_rotors(W, n, p):
         W[_WR * L + j] = Wr
 
 
-@numba.njit(cache=True, error_model="numpy")  # not inlined: inlined it does not vectorise
+@_jit_fma  # not inlined: inlined it does not vectorise
 def _lane_steps(W, n, p, dt, use_rk4, frozen, bad):
     """Integrate lanes ``0 .. n-1`` of ``W`` over ``dt``, inputs held. ``bad[j]``: lane
     ``j``'s step diverged or met an RK stage increment past ``SHIFT_MAX``; such a lane,
@@ -429,16 +469,16 @@ def _fly_lanes(b0, gains, table, group, x0, p, dt, n_steps, use_rk4, cset, mem, 
     n_live = min(n, B - b0)
     W = np.zeros(_ROWS * L)
     bad = np.zeros(L, dtype=np.bool_)
-    U = np.empty(4)
     Ua = np.empty(4)
     sv = np.empty(12)
     vb = np.empty(L, dtype=np.int64)
     frozen = np.zeros(L, dtype=np.bool_)
     acc = np.zeros((L, 3, 4))
     ybuf = np.empty((L, n_steps + 1 if stats else 0, 4))
-    ref_k = np.empty((4, 3))
-    P = gains.shape[1]
-    gains_b = np.empty(P)
+    # the lanes' states and commanded inputs as (12, L) and (4, L) views of W: the
+    # control reads and writes lane j's column in place (views, not copies)
+    S = W[_S * L:(_S + 12) * L].reshape((12, L))
+    Uc = W[_UC * L:(_UC + 4) * L].reshape((4, L))
     for j in range(n):
         b = b0 + min(j, n_live - 1)
         vb[j] = b
@@ -450,24 +490,13 @@ def _fly_lanes(b0, gains, table, group, x0, p, dt, n_steps, use_rk4, cset, mem, 
         else:  # a repeat: held where it is, so that it never runs the control, which
             frozen[j] = True  # would update the repeated vehicle's controller state again
     for k in range(n_steps + 1):
+        _lane_angle_trig(W, n)  # one sin/cos per angle for the control and stage 1
         for j in range(n):  # the control, vehicle by vehicle
             if frozen[j]:
                 continue
             b = vb[j]
-            g = group[b]
-            for i in range(12):
-                sv[i] = W[(_S + i) * L + j]
-            for c in range(4):
-                for i in range(3):
-                    ref_k[c, i] = table[g, k, c, i]
-            for i in range(P):
-                gains_b[i] = gains[b, i]
-            trig = _angle_trig(sv)  # one sin/cos per angle for the control and stage 1
-            _control(sv, ref_k, gains_b, W[_WR * L + j], cset, p, dt, mem[b], U, trig)
-            W[_TR * L + j], W[(_TR + 1) * L + j], W[(_TR + 2) * L + j] = trig[:3]
-            W[(_TR + 3) * L + j], W[(_TR + 4) * L + j], W[(_TR + 5) * L + j] = trig[3:]
-            for c in range(4):
-                W[(_UC + c) * L + j] = U[c]
+            _control(S[:, j], table[group[b], k], gains[b], W[_WR * L + j], cset, p, dt,
+                     mem[b], Uc[:, j], _lane_trig(W, j))
         _lane_rotors(W, n, p)
         for j in range(n_live):
             if frozen[j]:
@@ -484,7 +513,7 @@ def _fly_lanes(b0, gains, table, group, x0, p, dt, n_steps, use_rk4, cset, mem, 
                     sv[i] = W[(_S + i) * L + j]
                 for c in range(4):
                     Ua[c] = W[(_UA + c) * L + j]
-                if _advance(sv, Ua, W[_WR * L + j], p, dt, use_rk4, _lane_trig(W, j)):
+                if _advance_fma(sv, Ua, W[_WR * L + j], p, dt, use_rk4, _lane_trig(W, j)):
                     for i in range(12):
                         W[(_S + i) * L + j] = sv[i]
                 else:

@@ -1,0 +1,88 @@
+"""sin and cos of one angle by a polynomial: the flight kernels' trigonometry.
+
+The compiled kernels evaluate the sines and cosines of the attitude with
+:func:`sincos` instead of libm's: written with arithmetic and comparisons only (no
+call, no branch), a loop that applies it to several vehicles at once vectorises,
+where a libm call per angle and vehicle does not. The numpy reference keeps the
+plain ``np.sin``/``np.cos`` (:func:`quadswarm_cli.flight.model.trig_of`).
+
+Method: the angle is reduced to ``r = x - k pi/2``, ``|r| <= pi/4``, ``k`` the nearest
+integer to ``x / (pi/2)``, with ``pi/2`` split in three parts (Cody and Waite), the
+first two of 33 significant bits, so that ``k`` times each is exact for ``|k| <
+2^20``; ``sin r`` and ``cos r`` are their Taylor series to ``r^17`` and ``r^16``
+(the first neglected terms are below ``8.2e-20`` and ``2e-18`` at ``|r| = pi/4``);
+the quadrant ``k mod 4`` picks and signs them. For ``|x| <= SINCOS_LIMIT`` the
+result is within 1e-15 of libm's (a test holds it there); past it, and for a
+non-finite angle, :func:`angle_sincos` falls back to libm.
+"""
+
+from __future__ import annotations
+
+import math
+from decimal import Decimal, localcontext
+
+import numpy as np
+
+#: Angles (rad) up to this magnitude are reduced exactly (``|k| < 2^20``).
+SINCOS_LIMIT = 1.0e6
+
+_PI = Decimal("3.14159265358979323846264338327950288419716939937510582097494459")
+
+
+def _split_half_pi() -> tuple[float, float, float]:
+    """``pi/2 = P1 + P2 + P3``: P1 and P2 of 33 significant bits, P3 the rest, rounded."""
+    with localcontext() as ctx:
+        ctx.prec = 60
+        rest = _PI / 2
+        parts = []
+        for _ in range(2):
+            _, e = math.frexp(float(rest))
+            scale = Decimal(2) ** (33 - e)
+            part = float((rest * scale).to_integral_value(rounding="ROUND_DOWN") / scale)
+            parts.append(part)
+            rest -= Decimal(part)
+        return parts[0], parts[1], float(rest)
+
+
+_P1, _P2, _P3 = _split_half_pi()
+_TWO_OVER_PI = float(2 / _PI)
+# Taylor coefficients: sin r = r + r^3 (S1 + r^2 (S2 + ...)), to r^17;
+# cos r = 1 + r^2 (C1 + r^2 (C2 + ...)), to r^16.
+_S1, _S2, _S3, _S4, _S5, _S6, _S7, _S8 = (
+    (-1.0) ** j / math.factorial(2 * j + 1) for j in range(1, 9))
+_C1, _C2, _C3, _C4, _C5, _C6, _C7, _C8 = (
+    (-1.0) ** j / math.factorial(2 * j) for j in range(1, 9))
+
+
+def sincos(x):
+    """``(sin x, cos x)`` for ``|x| <= SINCOS_LIMIT`` (module docstring); branch-free."""
+    k = math.floor(x * _TWO_OVER_PI + 0.5)
+    r = ((x - k * _P1) - k * _P2) - k * _P3
+    q = k - 4.0 * math.floor(0.25 * k)  # the quadrant, 0 .. 3
+    r2 = r * r
+    s = r + r * r2 * (_S1 + r2 * (_S2 + r2 * (_S3 + r2 * (_S4 + r2 * (
+        _S5 + r2 * (_S6 + r2 * (_S7 + r2 * _S8)))))))
+    c = 1.0 + r2 * (_C1 + r2 * (_C2 + r2 * (_C3 + r2 * (_C4 + r2 * (
+        _C5 + r2 * (_C6 + r2 * (_C7 + r2 * _C8)))))))
+    odd = (q == 1.0) | (q == 3.0)
+    sa = c if odd else s
+    ca = s if odd else c
+    sin = -sa if q >= 2.0 else sa
+    cos = -ca if (q == 1.0) | (q == 2.0) else ca
+    return sin, cos
+
+
+def angle_sincos(x):
+    """:func:`sincos`, or libm's past ``SINCOS_LIMIT`` and for a non-finite ``x``."""
+    if abs(x) <= SINCOS_LIMIT:
+        return sincos(x)
+    return np.sin(x), np.cos(x)
+
+
+def trig_of(phi, theta, psi):
+    """``(sin phi, cos phi, sin theta, cos theta, sin psi, cos psi)`` by :func:`angle_sincos`:
+    the kernels' :func:`quadswarm_cli.flight.model.trig_of`."""
+    sphi, cphi = angle_sincos(phi)
+    sth, cth = angle_sincos(theta)
+    spsi, cpsi = angle_sincos(psi)
+    return sphi, cphi, sth, cth, spsi, cpsi
