@@ -50,23 +50,21 @@ def _rebind(fn, **names):
 
 
 #: Beyond this RK stage increment (rad) the stage's sin/cos are evaluated afresh.
-SHIFT_MAX = 0.1
-# Taylor coefficients of sin h (h^3 .. h^11) and cos h (h^2 .. h^12).
-_SIN_H = tuple((-1.0) ** j / math.factorial(2 * j + 1) for j in range(1, 6))
-_COS_H = tuple((-1.0) ** j / math.factorial(2 * j) for j in range(1, 7))
+SHIFT_MAX = 0.05
+# Taylor coefficients of sin h (h^3 .. h^7) and cos h (h^2 .. h^8).
+_SIN_H = tuple((-1.0) ** j / math.factorial(2 * j + 1) for j in range(1, 4))
+_COS_H = tuple((-1.0) ** j / math.factorial(2 * j) for j in range(1, 5))
 
 
 @_jit
 def _shift_series(s, c, h):
     """``(sin, cos)`` of ``a + h`` from ``s = sin a``, ``c = cos a`` by angle addition,
-    ``sin h``, ``cos h`` by their series to ``h^11``/``h^12``: for ``|h| <= SHIFT_MAX``
-    the first neglected term is below 2e-23, so the result is as good as libm's (a
-    rounding or two)."""
+    ``sin h``, ``cos h`` by their series to ``h^7``/``h^8``: for ``|h| <= SHIFT_MAX``
+    the first neglected terms are below 5.4e-18 and 2.7e-20, so the result is as good
+    as libm's (a rounding or two)."""
     h2 = h * h
-    sh = h + h * h2 * (_SIN_H[0] + h2 * (_SIN_H[1] + h2 * (_SIN_H[2] + h2 * (
-        _SIN_H[3] + h2 * _SIN_H[4]))))
-    ch = 1.0 + h2 * (_COS_H[0] + h2 * (_COS_H[1] + h2 * (_COS_H[2] + h2 * (
-        _COS_H[3] + h2 * (_COS_H[4] + h2 * _COS_H[5])))))
+    sh = h + h * h2 * (_SIN_H[0] + h2 * (_SIN_H[1] + h2 * _SIN_H[2]))
+    ch = 1.0 + h2 * (_COS_H[0] + h2 * (_COS_H[1] + h2 * (_COS_H[2] + h2 * _COS_H[3])))
     return s * ch + c * sh, c * ch - s * sh
 
 
