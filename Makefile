@@ -21,8 +21,10 @@ $(STAMP): pyproject.toml
 lint: install
 	$(BIN)/ruff check quadswarm_cli tests
 
+# Two pytest workers (pytest-xdist): most of the suite is numba compiling kernels
+# and commands starting, each on one core; two workers keep both cores busy.
 test: lint nbclean
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2
 
 # numba's on-disk cache does not see edits to functions a cached kernel calls
 # from another module: drop cache files older than the newest source file.
