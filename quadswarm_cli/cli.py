@@ -215,7 +215,7 @@ def tune(
     random search); checkpointed, resumable.
 
     Example: quadswarm tune pso_quick --out quick.h5   (a few seconds);
-    quadswarm tune configs/pso_30x100.yaml  (the thesis's final setup, ~20 s)
+    quadswarm tune configs/pso_30x100.yaml  (the thesis's final setup, ~3 s)
     """
     from quadswarm_cli import api
     from quadswarm_cli.report.console import cost_table, gains_table
