@@ -231,6 +231,35 @@ def test_the_kernels_polynomial_sincos_is_within_1e_15_of_libm(bound):
         assert (t[0], t[1]) == (s, c)
 
 
+def test_the_kernels_log_is_within_1e_15_relative_of_numpy():
+    # Box-Muller's log of u1 in [2^-53, 1] (and down to LOG_MIN), compiled with the noise
+    # block's fused multiply-adds; the scaling ladder's and the reduction's edges included
+    import numba
+
+    from quadswarm_cli.flight.simulate import _FMA, _log
+    from quadswarm_cli.flight.trig import LOG_MIN
+
+    @numba.njit(fastmath=_FMA)
+    def logs(x, out):
+        for i in range(x.size):
+            out[i] = _log(x[i])
+
+    rng = np.random.default_rng(4)
+    edges = [2.0 ** -e for e in range(128)]
+    x = np.concatenate([rng.uniform(0.0, 1.0, 50_000), 2.0 ** -rng.uniform(0, 127, 50_000),
+                        1.0 - rng.uniform(0.0, 1e-9, 1000), edges,
+                        [np.sqrt(0.5), np.nextafter(np.sqrt(0.5), 0.0), np.nextafter(1.0, 0.0)]])
+    x = x[x >= LOG_MIN]
+    got = np.empty_like(x)
+    logs(x, got)
+    assert got[x == 1.0].tolist() == [0.0] * int((x == 1.0).sum())
+    ref = np.log(x)
+    keep = ref != 0.0
+    assert (np.abs(got - ref)[keep] / np.abs(ref[keep])).max() < 1e-15
+    # a wrong ln 2 split or a missing series term would show here, past a rounding
+    assert np.abs(got - ref).max() < 1e-15 * np.abs(ref).max()
+
+
 def test_the_kernels_sincos_falls_back_to_libm_past_its_range_and_for_nan():
     x = np.array([2.0e6, -3.0e7, 1.0e300, np.nan, np.inf, -np.inf])
     sc = _kernel_trig(x)

@@ -140,6 +140,32 @@ def test_the_same_ensemble_seed_gives_the_same_members_and_another_seed_others()
     assert np.ptp(a.ensemble.column("m")) > 0
 
 
+def test_the_kernels_noise_blocks_are_the_counter_based_deviates():
+    # the real-plant kernel draws NOISE_BLOCK control ticks' measurement noise at once
+    # (vectorised log and cos): each deviate within 1e-15 of the reference's libm
+    # Box-Muller, and the same bits wherever a block starts (common random numbers)
+    from quadswarm_cli.flight.simulate import _N_MEASURED, NOISE_BLOCK, _noise_block
+
+    key = np.uint64(0x9E3779B97F4A7C15 >> 3)
+    for k0, stride in [(0, 1), (37, 2), (9_999, 3)]:
+        out = np.empty(NOISE_BLOCK * _N_MEASURED)
+        _noise_block(key, k0, stride, out)
+        i, j = np.divmod(np.arange(out.size), _N_MEASURED)
+        ref = model.measurement_noise(np.full(out.size, key), k0 + i * stride, j)
+        assert np.abs(out - ref).max() < 1e-15 * max(1.0, np.abs(ref).max())
+        later = np.empty_like(out)
+        _noise_block(key, k0 + 5 * stride, stride, later)
+        assert np.array_equal(later[:-5 * _N_MEASURED], out[5 * _N_MEASURED:])
+    # a standard normal: 32k deviates' mean and variance within 5 standard errors
+    z = np.empty(NOISE_BLOCK * _N_MEASURED)
+    draws = []
+    for k0 in range(0, 128 * NOISE_BLOCK, NOISE_BLOCK):
+        _noise_block(key, k0, 1, z)
+        draws.append(z.copy())
+    z = np.concatenate(draws)
+    assert abs(z.mean()) < 5 / np.sqrt(z.size) and abs(z.var() - 1) < 5 * np.sqrt(2 / z.size)
+
+
 def test_sensor_noise_changes_the_inputs_but_not_the_plants_truth():
     g, tab = GAINS[:1], _table(0.5)[:1]
     quiet = nominal_plant(P, 1)

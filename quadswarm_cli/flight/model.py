@@ -129,13 +129,23 @@ def _mix(x):
     return x ^ (x >> _S31)
 
 
-def gaussian(key, counter):
-    """A standard normal deviate from ``key`` and ``counter`` (uint64, same shape)."""
+def uniforms(key, counter):
+    """Two uniform deviates ``(u1 in (0, 1], u2 in [0, 1))`` from ``key`` and ``counter``
+    (uint64, same shape), multiples of ``2^-53`` (``u1 >= 2^-53``)."""
     h1 = _mix(key ^ _mix(counter))
     h2 = _mix(h1)
-    u1 = ((h1 >> _S11) + _ONE) * _TWO_M53  # (0, 1]
-    u2 = (h2 >> _S11) * _TWO_M53
+    return ((h1 >> _S11) + _ONE) * _TWO_M53, (h2 >> _S11) * _TWO_M53
+
+
+def box_muller(u1, u2):
+    """A standard normal deviate from the uniform deviates of :func:`uniforms`."""
     return np.sqrt(-2.0 * np.log(u1)) * np.cos(2.0 * np.pi * u2)
+
+
+def gaussian(key, counter):
+    """A standard normal deviate from ``key`` and ``counter`` (uint64, same shape)."""
+    u1, u2 = uniforms(key, counter)
+    return box_muller(u1, u2)
 
 
 #: state components the controller measures with noise, and which of the four noise
@@ -146,16 +156,24 @@ MEASURED_STD = (0, 0, 0, 1, 1, 1, 2, 3)
 COUNTERS_PER_STEP = 16
 
 
+def measurement_noise(key, k, j):
+    """The standard normal deviate of measurement ``j`` (of :data:`MEASURED`) at step ``k``."""
+    counter = key * np.uint64(0) + np.uint64(k * COUNTERS_PER_STEP + j)
+    return gaussian(key, counter)
+
+
 def measure(state, key, k, std, out):
     """What the controller sees at step ``k``: ``state`` with zero-mean Gaussian noise
-    of standard deviations ``std (4,)`` on :data:`MEASURED`; written to ``out``."""
+    of standard deviations ``std (4,)`` on :data:`MEASURED`; written to ``out``.
+
+    The deviates are :func:`measurement_noise` ``(key, k, j)``; the compiled kernel
+    rebinds that name to read deviates it drew ahead, a block at a time."""
     for i in range(12):
         out[..., i] = state[..., i]
     for j in range(8):
         sigma = std[MEASURED_STD[j]]
         if sigma > 0.0:
-            counter = key * np.uint64(0) + np.uint64(k * COUNTERS_PER_STEP + j)
-            out[..., MEASURED[j]] = state[..., MEASURED[j]] + sigma * gaussian(key, counter)
+            out[..., MEASURED[j]] = state[..., MEASURED[j]] + sigma * measurement_noise(key, k, j)
 
 
 def wind(t, k, key, w, turb, dt, turbulent=True):

@@ -108,9 +108,48 @@ _rotor_map = _jit(_rebind(model.rotor_map, rotor_outputs=_rotor_outputs,
 _rotor_lag = _jit(_rebind(model.rotor_lag, rotor_command=_rotor_command,
                           rotor_inputs=_rotor_inputs, input_components=_input_components))
 _mix = _jit(model._mix)
-_gaussian = _jit(_rebind(model.gaussian, _mix=_mix))
-_measure = _jit(_rebind(model.measure, gaussian=_gaussian))
+_uniforms = _jit(_rebind(model.uniforms, _mix=_mix))
+_gaussian = _jit(_rebind(model.gaussian, uniforms=_uniforms, box_muller=_jit(model.box_muller)))
 _wind = _jit(_rebind(model.wind, gaussian=_gaussian))
+_log = _jit(trig.log)
+
+
+@_jit
+def _poly_box_muller(u1, u2):
+    """:func:`~quadswarm_cli.flight.model.box_muller` by trig.py's log and cos (no libm
+    call: a loop of it vectorises)."""
+    return np.sqrt(-2.0 * _log(u1)) * _sincos(2.0 * np.pi * u2)[1]
+
+
+_poly_noise = _jit(_rebind(model.measurement_noise, gaussian=_jit(_rebind(
+    model.gaussian, uniforms=_uniforms, box_muller=_poly_box_muller))))
+#: Control ticks whose measurement noise the real-plant loop draws at once, and the
+#: deviates per tick (one per measured component).
+NOISE_BLOCK = 32
+_N_MEASURED = len(model.MEASURED)
+
+
+@_jit_fma  # not inlined: inlined it does not vectorise
+def _noise_block(key, k0, stride, out):
+    """The measurement noise of ``NOISE_BLOCK`` control ticks at once: ``out[i * 8 + j]``
+    is :func:`~quadswarm_cli.flight.model.measurement_noise` ``(key, k0 + i stride, j)``
+    by :func:`_poly_box_muller`. Branch-free: the loops vectorise; their trip counts are
+    constants, so every deviate takes the same vector code and its bits do not depend
+    on its place in the block (a test holds them within 1e-15 of the reference's)."""
+    for i in range(NOISE_BLOCK):
+        k = k0 + i * stride
+        for j in range(_N_MEASURED):
+            out[i * _N_MEASURED + j] = _poly_noise(key, k, j)
+
+
+@_jit
+def _drawn_noise(noise, row, j):
+    """Deviate ``j`` of row ``row`` of a :func:`_noise_block`."""
+    return noise[row * _N_MEASURED + j]
+
+
+#: the kernel's ``model.measure``: ``key`` and ``k`` are a noise block and its row
+_measure = _jit(_rebind(model.measure, measurement_noise=_drawn_noise))
 _rates = _jit(model.rates)
 _axpy = _jit(model.axpy)
 _rk4_sum = _jit(model._rk4_sum)
@@ -282,6 +321,7 @@ def _fly_one(b, gains, table, group, x0, p, dt, n_steps, use_rk4, cset, mem, rec
     buf[:, 0] = p.m * p.g  # before the first command arrives: nominal hover
     Ucmd = np.empty(4)
     sm = np.empty(12)
+    noise = np.empty(NOISE_BLOCK * _N_MEASURED)
     turb = np.zeros(3)
     Wr_p = 0.0
     trig = _poly_trig(s)
@@ -294,7 +334,10 @@ def _fly_one(b, gains, table, group, x0, p, dt, n_steps, use_rk4, cset, mem, rec
             if k % n_ctrl == 0:
                 tick = k // n_ctrl
                 if noisy:
-                    _measure(s, key, k, std, sm)
+                    row = tick % NOISE_BLOCK
+                    if row == 0:
+                        _noise_block(key, k, n_ctrl, noise)
+                    _measure(s, noise, row, std, sm)
                     _control(sm, ref[k], gains[b], Wr, cset, p, dt * n_ctrl, mb, U,
                              _poly_trig(sm))
                 else:

@@ -1,4 +1,5 @@
-"""sin and cos of one angle by a polynomial: the flight kernels' trigonometry.
+"""sin and cos of one angle, and the log of a number in (0, 1], by polynomials: the
+flight kernels' trigonometry and their noise's logarithm (:func:`log`).
 
 The compiled kernels evaluate the sines and cosines of the attitude with
 :func:`sincos` instead of libm's: written with arithmetic and comparisons only (no
@@ -14,6 +15,13 @@ first two of 33 significant bits, so that ``k`` times each is exact for ``|k| <
 the quadrant ``k mod 4`` picks and signs them. For ``|x| <= SINCOS_LIMIT`` the
 result is within 1e-15 of libm's (a test holds it there); past it, and for a
 non-finite angle, :func:`angle_sincos` falls back to libm.
+
+:func:`log` (Box-Muller's logarithm of a uniform deviate in ``(0, 1]``) is written
+the same way, so that a loop drawing many deviates vectorises: the argument is
+scaled by powers of two, chosen by comparisons (exact), into ``[sqrt(1/2), 1]``, and
+``log x = 2 atanh(s)``, ``s = (x - 1) / (x + 1)``, ``|s| <= 0.1716``, by its series to
+``s^21`` (the first neglected term is below ``7e-19`` of the result); ``ln 2`` is split
+as ``pi/2`` is. A test holds it within 1e-15 relative of ``np.log``.
 """
 
 from __future__ import annotations
@@ -29,22 +37,23 @@ SINCOS_LIMIT = 1.0e6
 _PI = Decimal("3.14159265358979323846264338327950288419716939937510582097494459")
 
 
-def _split_half_pi() -> tuple[float, float, float]:
-    """``pi/2 = P1 + P2 + P3``: P1 and P2 of 33 significant bits, P3 the rest, rounded."""
+def _split(value: Decimal, n: int = 2) -> tuple[float, ...]:
+    """``value = P1 + .. + Pn + rest``: the ``Pi`` of 33 significant bits (so that a small
+    integer times each is exact), and the rest, rounded."""
     with localcontext() as ctx:
         ctx.prec = 60
-        rest = _PI / 2
+        rest = value
         parts = []
-        for _ in range(2):
+        for _ in range(n):
             _, e = math.frexp(float(rest))
             scale = Decimal(2) ** (33 - e)
             part = float((rest * scale).to_integral_value(rounding="ROUND_DOWN") / scale)
             parts.append(part)
             rest -= Decimal(part)
-        return parts[0], parts[1], float(rest)
+        return (*parts, float(rest))
 
 
-_P1, _P2, _P3 = _split_half_pi()
+_P1, _P2, _P3 = _split(_PI / 2)
 _TWO_OVER_PI = float(2 / _PI)
 # Taylor coefficients: sin r = r + r^3 (S1 + r^2 (S2 + ...)), to r^17;
 # cos r = 1 + r^2 (C1 + r^2 (C2 + ...)), to r^16.
@@ -86,3 +95,31 @@ def trig_of(phi, theta, psi):
     sth, cth = angle_sincos(theta)
     spsi, cpsi = angle_sincos(psi)
     return sphi, cphi, sth, cth, spsi, cpsi
+
+
+#: The smallest argument :func:`log` takes: it scales by at most ``2^127``.
+LOG_MIN = 2.0 ** -127
+with localcontext() as _ctx:
+    _ctx.prec = 60
+    _LN2_HI, _LN2_LO = _split(Decimal(2).ln(), 1)
+_SQRT_HALF = math.sqrt(0.5)
+# 2 atanh s = 2 (s + s^3/3 + .. + s^21/21)
+_A1, _A2, _A3, _A4, _A5, _A6, _A7, _A8, _A9, _A10 = (1.0 / (2 * j + 1) for j in range(1, 11))
+
+
+def log(x):
+    """The natural logarithm of ``LOG_MIN <= x <= 1`` (module docstring); branch-free."""
+    e = 0.0
+    for s in (64, 32, 16, 8, 4, 2, 1):  # unrolled when compiled
+        small = x < 2.0 ** -s
+        x = x * 2.0 ** s if small else x
+        e = e - s if small else e
+    low = x < _SQRT_HALF  # x in [1/2, 1] here
+    x = 2.0 * x if low else x
+    e = e - 1.0 if low else e
+    f = x - 1.0  # exact
+    s = f / (x + 1.0)
+    s2 = s * s
+    half = s + s * s2 * (_A1 + s2 * (_A2 + s2 * (_A3 + s2 * (_A4 + s2 * (_A5 + s2 * (
+        _A6 + s2 * (_A7 + s2 * (_A8 + s2 * (_A9 + s2 * _A10)))))))))
+    return e * _LN2_HI + (e * _LN2_LO + 2.0 * half)
