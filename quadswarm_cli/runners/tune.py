@@ -168,19 +168,20 @@ def tune(
             # copies: the optimizer may change its arrays in place in the next ask/tell,
             # and this generation's state may be written only then (on an interrupt)
             state, meta = {n: np.array(a) for n, a in state.items()}, copy.deepcopy(meta)
-            # one assignment of the whole generation: an interrupt leaves rec at the
+            # a new record bound in one assignment: an interrupt leaves rec at the
             # previous generation or at this one, never between the two
-            rec.evaluations, rec.history, rec.checkpoint, rec.checkpoint_meta, rec.rng_state, \
-                rec.simulations, rec.elapsed_s = (
-                    used, row if rec.history is None else rec.history.append(row), state, meta,
-                    rng.bit_generator.state, objective.simulations,
-                    elapsed_before + time.perf_counter() - t0)
+            rec = replace(rec, evaluations=used, checkpoint=state, checkpoint_meta=meta,
+                          history=row if rec.history is None else rec.history.append(row),
+                          rng_state=rng.bit_generator.state,
+                          simulations=objective.simulations,
+                          elapsed_s=elapsed_before + time.perf_counter() - t0)
             unsaved = True
             k = rec.history.generations - 1
             if ckpt is not None and (k == last or
                                      time.perf_counter() - saved_at >= checkpoint_every):
+                unsaved = False  # a write that fails is not tried again on the way out
                 rec.save(ckpt)
-                unsaved, saved_at = False, time.perf_counter()
+                saved_at = time.perf_counter()
             if progress:
                 progress(k, last, rec.history.best_cost[-1], rec.evaluations,
                          time.perf_counter() - t0)
