@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import quadswarm_cli as qs
-from quadswarm_cli.multiagent import safety
+from quadswarm_cli.multiagent import metrics, safety
 
 from .conftest import invoke
 
@@ -120,9 +120,9 @@ def test_many_frames_at_once_equal_a_kd_tree_per_frame(monkeypatch, n, m):
                 safety.ellipsoid_clearance(pos, alive, 0.12, 0.3),
                 safety.agent_node_distance(pos, nodes, mask))
 
-    monkeypatch.setattr(safety, "BLOCK_ELEMENTS", 1000)
+    monkeypatch.setattr(metrics, "_BUDGET", 1000)
     fast = measured()
-    monkeypatch.setattr(safety, "ALL_PAIRS_MAX", 0)
+    monkeypatch.setattr(metrics, "DENSE_MAX_AGENTS", 0)
     for got, want in zip(fast, measured(), strict=True):
         np.testing.assert_array_equal(got, want)
     assert np.isinf(fast[0][~alive]).all() and (n < 2 or np.isfinite(fast[0]).any())

@@ -71,7 +71,9 @@ def _nodes(nodes: np.ndarray, node_mask: np.ndarray | None, t: int):
     return nodes, mask
 
 
-def _frame_chunks(t: int, per_frame: int):
+def frame_chunks(t: int, per_frame: int):
+    """Slices of ``t`` frames holding at most ``_BUDGET`` float64 elements each, at
+    ``per_frame`` elements a frame: the blocks vectorised metrics work in."""
     step = max(1, _BUDGET // max(per_frame, 1))
     for lo in range(0, t, step):
         yield slice(lo, min(t, lo + step))
@@ -98,7 +100,7 @@ def min_pairwise_distance(pos: np.ndarray, alive: np.ndarray | None = None) -> n
         return out
     if n <= DENSE_MAX_AGENTS:
         i, j = np.triu_indices(n, 1)
-        for sl in _frame_chunks(t, 3 * i.size):
+        for sl in frame_chunks(t, 3 * i.size):
             d = np.linalg.norm(pos[sl, i] - pos[sl, j], axis=-1)  # (t, P)
             d[~(alive[sl, i] & alive[sl, j])] = np.inf
             out[sl] = d.min(axis=1)
@@ -166,7 +168,7 @@ def collision_events(pos: np.ndarray, alive: np.ndarray | None, radius: float) -
         i, j = np.triu_indices(n, 1)
         events = 0
         prev = np.zeros(i.size, dtype=bool)
-        for sl in _frame_chunks(t, 3 * i.size):
+        for sl in frame_chunks(t, 3 * i.size):
             d = np.linalg.norm(pos[sl, i] - pos[sl, j], axis=-1)
             contact = (d < radius) & alive[sl, i] & alive[sl, j]  # (t, P)
             before = np.vstack([prev[None, :], contact[:-1]])
@@ -209,7 +211,7 @@ def node_distances(
     nodes, mask = _nodes(nodes, node_mask, t)
     m = nodes.shape[1]
     out = np.full((t, m), np.inf)
-    for sl in _frame_chunks(t, 3 * n * m):
+    for sl in frame_chunks(t, 3 * n * m):
         d = np.linalg.norm(pos[sl, :, None, :] - nodes[sl, None, :, :], axis=-1)  # (t, N, M)
         d[~alive[sl]] = np.inf
         if n:

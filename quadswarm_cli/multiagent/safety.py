@@ -32,39 +32,22 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from quadswarm_cli.multiagent import metrics
+
 #: frames at most on which lambda_2 is computed (evenly spaced, the last included)
 CONNECTIVITY_FRAMES = 100
 #: above this many live agents lambda_2 uses a sparse shift-invert eigensolver
 DENSE_LAPLACIAN_MAX = 300
 
 
-#: up to this many agents, the per-frame nearest distances are computed for many frames
-#: at once from all pairs (numpy), in blocks of at most BLOCK_ELEMENTS pair distances;
-#: above it, a k-d tree per frame
-ALL_PAIRS_MAX = 64
-BLOCK_ELEMENTS = 1 << 18
-
-
-def _blocks(n_frames: int, per_frame: int):
-    """Slices of frames holding at most :data:`BLOCK_ELEMENTS` pair distances each."""
-    step = max(1, BLOCK_ELEMENTS // max(per_frame, 1))
-    for k in range(0, n_frames, step):
-        yield slice(k, min(k + step, n_frames))
-
-
-def _distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``|a - b|`` over the last axis (3), summed in the k-d tree's order: the same bits."""
-    d = a - b
-    return np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1] + d[..., 2] * d[..., 2])
-
-
 def _nearest_other(pos: np.ndarray, alive: np.ndarray) -> np.ndarray:
     """``(T, N)``: each live agent's distance to its nearest other live agent (``inf``
-    when alone or dead): every pair of a block of frames at once (small swarms), else
-    a k-d tree per frame."""
+    when alone or dead): every pair of a block of frames at once up to
+    :data:`~quadswarm_cli.multiagent.metrics.DENSE_MAX_AGENTS` agents (as the
+    metrics module does), else a k-d tree per frame."""
     T, n = pos.shape[:2]
     out = np.full((T, n), np.inf)
-    if n > ALL_PAIRS_MAX:
+    if n > metrics.DENSE_MAX_AGENTS:
         for k in range(T):
             idx = np.flatnonzero(alive[k])
             if idx.size >= 2:
@@ -72,8 +55,8 @@ def _nearest_other(pos: np.ndarray, alive: np.ndarray) -> np.ndarray:
                 out[k, idx] = cKDTree(p).query(p, k=2)[0][:, 1]
         return out
     other = ~np.eye(n, dtype=bool)
-    for b in _blocks(T, n * n):
-        dist = _distance(pos[b, :, None, :], pos[b, None, :, :])
+    for b in metrics.frame_chunks(T, 3 * n * n):
+        dist = np.linalg.norm(pos[b, :, None, :] - pos[b, None, :, :], axis=-1)
         both = alive[b, :, None] & alive[b, None, :] & other
         out[b] = np.where(both, dist, np.inf).min(axis=2, initial=np.inf)
     return out
@@ -84,8 +67,7 @@ def ellipsoid_clearance(pos: np.ndarray, alive: np.ndarray, r_h: float, r_v: flo
     """``(T,)``: per frame, the normalised ellipsoidal distance of the closest live pair
     (``inf`` with fewer than two live agents)."""
     scale = np.array([1.0, 1.0, r_h / r_v]) / (2.0 * r_h)
-    near = _nearest_other(pos * scale, alive)
-    return near.min(axis=1) if near.shape[1] else np.full(pos.shape[0], np.inf)
+    return metrics.min_pairwise_distance(pos * scale, alive)
 
 
 def formation_error(node_distance: np.ndarray) -> np.ndarray:
@@ -193,14 +175,14 @@ def agent_node_distance(pos: np.ndarray, nodes: np.ndarray, node_mask: np.ndarra
     T, n = pos.shape[:2]
     m = nodes.shape[1]
     out = np.full((T, n), np.inf)
-    if n > ALL_PAIRS_MAX or m > ALL_PAIRS_MAX:
+    if n > metrics.DENSE_MAX_AGENTS or m > metrics.DENSE_MAX_AGENTS:
         for k in range(T):
             active = nodes[k, node_mask[k]]
             if len(active):
                 out[k] = cKDTree(active).query(pos[k])[0]
         return out
-    for b in _blocks(T, n * m):
-        dist = _distance(pos[b, :, None, :], nodes[b, None, :, :])
+    for b in metrics.frame_chunks(T, 3 * n * m):
+        dist = np.linalg.norm(pos[b, :, None, :] - nodes[b, None, :, :], axis=-1)
         out[b] = np.where(node_mask[b, None, :], dist, np.inf).min(axis=2, initial=np.inf)
     return out
 
