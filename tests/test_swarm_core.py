@@ -291,9 +291,11 @@ def test_vectorised_exp_is_within_one_ulp_of_numpy():
     assert apf.exp_vectorised(np.array([0.0]))[0] == 1.0
 
 
-def test_dense_gradient_bits_do_not_depend_on_the_thread_count():
-    """The all-pairs kernel sums into a fixed number of accumulators (apf.DENSE_CHUNKS),
-    so a run gives the same bits on 1 or more threads."""
+@pytest.mark.parametrize("method", ["dense", "pairs"])
+def test_gradient_bits_do_not_depend_on_the_thread_count(method):
+    """The all-pairs and pair-list kernels sum into a fixed number of accumulators
+    (apf.DENSE_CHUNKS, apf.PAIR_CHUNKS), so a run gives the same bits on 1 or more
+    threads."""
     import numba
 
     rng = np.random.default_rng(2)
@@ -301,16 +303,19 @@ def test_dense_gradient_bits_do_not_depend_on_the_thread_count():
     g = lemma_gains(n, 4, 2.0, ka=1.0, cm=1.0, cs=10.0, dl=0.001, ds=0.001)
     x = np.c_[rng.uniform(-30, 30, (n, 2)), rng.uniform(-1, 1, n)]
     nodes = rng.uniform(-5, 5, (4, 3))
+    # pairs: a radius taking most of the 79,800 pairs, so several chunks of 4096
+    radius = None if method == "dense" else 60.0
     before = numba.get_num_threads()
     runs = []
     try:
         for threads in range(1, numba.config.NUMBA_NUM_THREADS + 1):
             numba.set_num_threads(threads)
-            runs.append(gradient(x, nodes, g, method="dense"))
+            runs.append(gradient(x, nodes, g, method=method, neighbour_radius=radius))
     finally:
         numba.set_num_threads(before)
     assert all(np.array_equal(r, runs[0]) for r in runs)
-    np.testing.assert_allclose(runs[0], gradient_reference(x, nodes, g), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(runs[0], gradient_reference(x, nodes, g, neighbour_radius=radius),
+                               rtol=0, atol=1e-9)
 
 
 def test_kdtree_path_equals_all_pairs_path():

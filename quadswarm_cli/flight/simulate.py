@@ -162,8 +162,9 @@ _euler = _jit(_rebind(model.euler, rates=_rates, axpy=_axpy))
 def _advance(s, Ua, Wr, p, dt, use_rk4, trig, drag=None):
     """The step both flight loops take: integrate ``s (12,)`` over ``dt`` with the
     inputs ``Ua (4,)`` (and the wind of ``drag``, see ``model.rates``) held; a state
-    that would diverge is left as it was and False is returned. ``trig`` is
-    ``angle_trig(s)`` (the control's too, when it measures the truth)."""
+    that would diverge is left as it was and False is returned. ``trig`` is the
+    sin/cos of ``s``'s angles (:func:`_poly_trig` of ``s``, or a lane's row of the
+    lane trig; the control's too, when it measures the truth)."""
     x = _components(s)
     ua = _input_components(Ua)
     if use_rk4:

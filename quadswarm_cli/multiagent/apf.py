@@ -736,9 +736,11 @@ def _columns(x, alive):
             np.ascontiguousarray(x[:, 2]), w)
 
 
-#: Accumulators of the all-pairs kernel: a fixed number, so that its sums (and a
-#: run's bits) do not depend on the number of threads.
+#: Accumulators of the all-pairs kernel, and at most of the pair-list kernel (one
+#: per 4096 pairs): fixed numbers, so that their sums (and a run's bits) do not
+#: depend on the number of threads.
 DENSE_CHUNKS = 8
+PAIR_CHUNKS = 8
 
 
 def _grad_neighbours_py(x, alive, radius2, n_chunks, fr, out):
@@ -970,7 +972,7 @@ def gradient(
             raise ValueError("neighbours.radius differs from neighbour_radius")
         pairs = neighbours.pairs(x, alive)
     if pairs.shape[0]:
-        n_chunks = max(1, min(numba.get_num_threads(), pairs.shape[0] // 4096))
+        n_chunks = max(1, min(PAIR_CHUNKS, pairs.shape[0] // 4096))
         pairs_kernel = _grad_pairs_serial if n_chunks == 1 else _grad_pairs
         pairs_kernel(x, pairs, radius2, n_chunks, g.kr, g.r, g.kl, g.cm, cut_r, out)
     return out

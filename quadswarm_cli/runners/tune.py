@@ -185,9 +185,12 @@ def tune(
             if progress:
                 progress(k, last, rec.history.best_cost[-1], rec.evaluations,
                          time.perf_counter() - t0)
-    except BaseException:
+    except BaseException as exc:
         if ckpt is not None and unsaved:
-            rec.save(ckpt)  # the last finished generation, so that nothing is lost
+            try:  # the last finished generation, so that nothing is lost
+                rec.save(ckpt)
+            except Exception as err:  # keep the original error; say what was not written
+                exc.add_note(f"the last generation was not checkpointed: {err}")
         raise
     return _finish(rec, opt.best()[0], setup, cost, elapsed_before + time.perf_counter() - t0,
                    ckpt, cfg.control.name == "smc")
