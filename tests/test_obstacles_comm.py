@@ -328,6 +328,11 @@ def test_record_gradient_kernel_equals_the_reference():
     exact = gradient_views(x, x[None], np.zeros((n, n), np.int64), 0, -1, 0, nodes, g, None,
                            4.0, alive)
     np.testing.assert_allclose(exact, gradient(x, nodes, g, None, 4.0, alive), atol=1e-9)
+    # records the ring does not hold (from after k, or older than its slots) are refused,
+    # not read out of bounds
+    for bad_k, bad_timeout in ((5, 10), (40, -1)):
+        with pytest.raises(ValueError, match="do not hold"):
+            gradient_views(x, history, heard_at, bad_k, bad_timeout, latency, nodes, g)
 
 
 def test_link_parameters_and_seed_are_recorded_and_the_seed_matters(tmp_path):

@@ -424,6 +424,13 @@ def gradient_views(x: np.ndarray, history: np.ndarray, heard_at: np.ndarray, k: 
     ring = np.ascontiguousarray(history.transpose(2, 0, 1).reshape(3, slots * n))
     heard = np.array(heard_at, dtype=np.int64)
     np.fill_diagonal(heard, -1)
+    # the kernel reads a record's step from the ring without a bounds check: every
+    # record it uses must be a step the ring holds, (k - H, k]
+    used = heard >= (0 if timeout < 0 else max(int(k) - int(timeout), 0))
+    seen = np.maximum(heard - int(latency), 0)
+    if np.any(used & ((heard > k) | (seen <= k - slots))):
+        raise ValueError(f"heard_at holds records of steps the history's {slots} steps "
+                         f"up to k = {k} do not hold")
     kernel = _links_serial if _serial(n) else _links
     kernel(int(k), x, alive, radius2, False, False, 0.0, 0.0, 0.0, 0.0, 0.0, np.uint64(0),
            np.uint64(0), np.zeros((n, n), dtype=np.bool_),

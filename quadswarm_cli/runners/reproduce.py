@@ -31,6 +31,15 @@ def thesis_configs() -> list[Path]:
     return [shipped(n) for n in names]
 
 
+def _run(args: list[str]) -> None:
+    """Run one command; if it fails, say which and what it printed last."""
+    done = subprocess.run(args, capture_output=True, text=True)
+    if done.returncode != 0:
+        tail = (done.stderr or done.stdout).strip().splitlines()[-5:]
+        raise RuntimeError(f"`quadswarm {' '.join(args[3:])}` exited {done.returncode}: "
+                           + " | ".join(tail))
+
+
 def bench_reproduce(progress: Callable[[str, float], None] | None = None) -> dict:
     """Run and time ``make reproduce``'s ten commands in fresh processes;
     ``progress(command, seconds)`` after each."""
@@ -44,15 +53,14 @@ def bench_reproduce(progress: Callable[[str, float], None] | None = None) -> dic
         for config in thesis_configs():
             out = Path(tmp) / f"{config.stem}.h5"
             t0 = time.perf_counter()
-            subprocess.run([*command, "tune", str(config), "--fresh", "-q", "--out", str(out)],
-                           check=True, capture_output=True)
+            _run([*command, "tune", str(config), "--fresh", "-q", "--out", str(out)])
             wall = time.perf_counter() - t0
             runs.append({"config": config.name, "wall_s": wall,
                          "tune_elapsed_s": open_result(out).elapsed_s})
             if progress:
                 progress(f"tune {config.name}", wall)
         t0 = time.perf_counter()
-        subprocess.run([*command, "tables", tmp, "-q"], check=True, capture_output=True)
+        _run([*command, "tables", tmp, "-q"])
         tables_wall = time.perf_counter() - t0
         if progress:
             progress("tables", tables_wall)
