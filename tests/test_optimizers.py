@@ -150,3 +150,25 @@ def test_bad_optimizer_config_exits_2_naming_the_key(runner, tmp_path, override,
     assert r.exit_code == 2, r.output
     assert where in r.stderr, r.stderr
     assert not out.exists() and not (tmp_path / "o.h5.partial").exists()
+
+
+@pytest.mark.parametrize("name", sorted(OPTIMIZERS))
+def test_state_is_a_copy_that_later_generations_leave_alone(name):
+    """A checkpoint may be written generations after its state was taken (tune writes
+    at most once a second): ``state()`` must not hand out arrays that ask/tell change."""
+    import copy
+
+    opt, _, _, _ = _run(name, seed=1, stop_at=200)
+    arrays, meta = opt.state()
+    kept = ({k: np.array(v) for k, v in arrays.items()}, copy.deepcopy(meta))
+    for _ in range(50):  # until the optimizer's own state has moved on
+        x = opt.ask(opt.batch)
+        opt.tell(x, sphere(x))
+        now = opt.state()[0]
+        if any(not np.array_equal(now[k], v) for k, v in kept[0].items()):
+            break
+    else:
+        pytest.fail("the state did not change in 50 generations")
+    assert arrays.keys() == kept[0].keys() and meta == kept[1]
+    for k, v in arrays.items():
+        np.testing.assert_array_equal(v, kept[0][k], err_msg=k)

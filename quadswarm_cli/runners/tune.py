@@ -3,7 +3,6 @@ registry, in memory, optionally checkpointed as it goes."""
 
 from __future__ import annotations
 
-import copy
 import math
 import time
 from collections.abc import Callable
@@ -164,10 +163,7 @@ def tune(
     try:
         for used in generations(opt, objective, budget, rec.evaluations):
             row = _row(opt)
-            state, meta = opt.state()
-            # copies: the optimizer may change its arrays in place in the next ask/tell,
-            # and this generation's state may be written only then (on an interrupt)
-            state, meta = {n: np.array(a) for n, a in state.items()}, copy.deepcopy(meta)
+            state, meta = opt.state()  # copies (Optimizer.state): safe to write later
             # a new record bound in one assignment: an interrupt leaves rec at the
             # previous generation or at this one, never between the two
             rec = replace(rec, evaluations=used, checkpoint=state, checkpoint_meta=meta,

@@ -117,6 +117,9 @@ class Optimizer(Protocol):
         ...
 
     def state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """``(arrays, meta)`` from which :meth:`from_state` rebuilds this optimizer:
+        copies (and a new JSON-able dict), never views of arrays a later ask/tell
+        changes in place; a checkpoint may be written generations after it was taken."""
         ...
 
 
